@@ -1,0 +1,1 @@
+"""Design pipeline and firmware generator: FRF data -> suite A-F -> generated C."""

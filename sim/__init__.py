@@ -1,0 +1,1 @@
+"""Simulated rig: the nonlinear electrohydraulic actuator (C core via cffi) and its instruments."""

@@ -1,0 +1,116 @@
+/*
+ * rig.h - nonlinear model of the servovalve-driven electrohydraulic actuator.
+ *
+ * Input: v_3m, the analog loop's set-point in metres (paper Fig. 1).
+ * Outputs per control period: the laser encoder reading (quantised) and the
+ * LVDT output x_amLVDT (metres, with electrical noise), as the paper's rig
+ * offers them.  SI units throughout.
+ *
+ * One implementation serves identification, closed-loop simulation and the
+ * emulator: Python calls it through cffi, the emulator links it directly.
+ */
+#ifndef HC_RIG_H
+#define HC_RIG_H
+
+#include <stdint.h>
+
+#define HC_MAX_SUBSTEPS 1000
+
+/* Parameters: one field per TOML entry, named <section>_<key>.  The Python
+ * loader fills this struct by name, so the two cannot drift. */
+typedef struct {
+    double amplifier_k_p;          /* V/V   analog proportional gain          */
+    double amplifier_k_xu;         /* V/m   LVDT gain                         */
+    double amplifier_k_a;          /* A/V   transconductance                  */
+    double amplifier_i_max;        /* A     current limit                     */
+    double amplifier_tau_coil;     /* s     coil current time constant        */
+    double lvdt_a2;                /* 1/s   eq. (1) s^2 coefficient           */
+    double lvdt_a1;                /* 1/s^2 eq. (1) s coefficient             */
+    double lvdt_a0;                /* 1/s^3 eq. (1) constant (= DC gain num)  */
+    double lvdt_noise_rms;         /* V     electrical noise at the output    */
+    double lvdt_noise_bandwidth;   /* Hz    corner of the noise spectrum      */
+    double valve_k_torque;         /* m/A   flapper travel per coil current   */
+    double valve_k_feedback;       /* 1     flapper travel per spool travel   */
+    double valve_f_armature;       /* Hz    armature/flapper natural freq.    */
+    double valve_zeta_armature;    /* 1     armature/flapper damping          */
+    double valve_x_flapper_max;    /* m     flapper travel to the nozzle      */
+    double valve_k_pilot;          /* 1/s   spool speed per flapper travel    */
+    double valve_x_spool_max;      /* m     spool stroke limit                */
+    double valve_w_area;           /* m     metering edge area gradient       */
+    double valve_c_d;              /* 1     discharge coefficient             */
+    double valve_x_leak;           /* m     equivalent null opening per edge  */
+    double valve_null_width;       /* m     null region half-width            */
+    double valve_null_gain_deficit;/* 1     flow gain lost at null (0..1)     */
+    double valve_dp_laminar;       /* Pa    laminar/turbulent transition      */
+    double hydraulics_p_supply;    /* Pa    supply pressure                   */
+    double hydraulics_p_tank;      /* Pa    return pressure                   */
+    double hydraulics_ripple_rel;  /* 1     pump ripple, relative amplitude   */
+    double hydraulics_ripple_freq; /* Hz    pump ripple frequency             */
+    double hydraulics_rho;         /* kg/m3 oil density                       */
+    double hydraulics_beta;        /* Pa    effective bulk modulus            */
+    double hydraulics_v_dead;      /* m3    dead volume per side              */
+    double hydraulics_c_leak;      /* m3/(s Pa) cross-piston leakage          */
+    double hydraulics_p_min;       /* Pa    lowest chamber pressure (vapour)  */
+    double actuator_area;          /* m2    piston annulus area               */
+    double actuator_half_stroke;   /* m     end stop position                 */
+    double actuator_mass;          /* kg    moving mass                       */
+    double actuator_b_viscous;     /* N s/m viscous friction                  */
+    double actuator_f_coulomb;     /* N     Coulomb friction                  */
+    double actuator_f_static;      /* N     breakaway friction                */
+    double actuator_v_stribeck;    /* m/s   Stribeck velocity                 */
+    double actuator_v_smooth;      /* m/s   velocity that smooths sgn(v)      */
+    double actuator_k_stop;        /* N/m   end stop stiffness                */
+    double actuator_c_stop;        /* N s/m end stop damping                  */
+    double encoder_resolution;     /* m     laser encoder count               */
+    double integrator_dt;          /* s     control period                    */
+    double integrator_substeps;    /* 1     RK4 steps per control period      */
+} hc_rig_params;
+
+enum {
+    HC_X_LVDT0 = 0, HC_X_LVDT1, HC_X_LVDT2, /* LVDT filter states (phase var.) */
+    HC_X_I,                                /* coil current, A                  */
+    HC_X_F, HC_X_FDOT,                     /* flapper travel m, m/s            */
+    HC_X_S,                                /* spool position, m                */
+    HC_X_P1, HC_X_P2,                      /* chamber pressures, Pa            */
+    HC_X_P, HC_X_V,                        /* piston position m, velocity m/s  */
+    HC_NX
+};
+
+typedef struct {
+    hc_rig_params p;
+    double x[HC_NX];
+    double t;               /* s, simulated time                              */
+    uint64_t rng;           /* noise generator state (seeded)                 */
+    double noise_v;         /* V, current LVDT noise sample                   */
+    double ripple_phase;    /* rad, pump ripple phase (seeded)                */
+    double supply_scale;    /* 1, fault injection: supply pressure factor     */
+    uint32_t stop_hits;     /* sub-steps spent inside an end stop             */
+} hc_rig;
+
+typedef struct {
+    double encoder_m;       /* laser encoder reading, quantised, m            */
+    int64_t encoder_counts; /* the same in counts                             */
+    double lvdt_m;          /* LVDT output / K_xu including noise, m          */
+    double position_m;      /* true piston position, m (for tests)            */
+    double velocity_m_s;    /* true piston velocity                           */
+    double current_a;       /* coil current                                   */
+    double spool_m;         /* spool position                                 */
+    double p1_pa, p2_pa;    /* chamber pressures                              */
+} hc_rig_out;
+
+/* Validate parameters; returns 0 or a negative index of the offending field. */
+int hc_rig_check(const hc_rig_params *p);
+/* Reset to the hydraulic equilibrium at null with the given seed. */
+void hc_rig_init(hc_rig *r, const hc_rig_params *p, uint64_t seed);
+/* Advance one control period with the set-point held (zero-order hold). */
+void hc_rig_step(hc_rig *r, double v3m, hc_rig_out *out);
+/* Signal-generator drive: v_3m = A sin(2 pi f (t - t0)) evaluated at every
+ * sub-step (a continuous sine, as a signal analyzer's source); stores the
+ * LVDT output and the set-point at the end of each period. */
+void hc_rig_run_sine(hc_rig *r, double amplitude_m, double freq_hz, double t0, int64_t n,
+                     double *lvdt_m, double *setpoint_m);
+/* Run n periods: arrays may be NULL when not wanted. */
+void hc_rig_run(hc_rig *r, const double *v3m, int64_t n,
+                double *lvdt_m, double *encoder_m, double *position_m);
+
+#endif

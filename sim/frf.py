@@ -1,0 +1,118 @@
+"""Frequency-response data sets: the one thing the design pipeline may read about a rig.
+
+A set holds, for several drive amplitudes, the complex response x_amLVDT / v_3m on a common
+frequency grid.  Files: CSV with header ``amplitude_mm,frequency_hz,real,imag`` (what
+``hydracam measure`` writes) or Universal File Format dataset 58 (what signal analyzers export).
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+CSV_HEADER = ("amplitude_mm", "frequency_hz", "real", "imag")
+
+
+@dataclass(frozen=True)
+class FrfSet:
+    """Responses[i, k] at amplitudes_mm[i] and freqs_hz[k]; amplitudes and frequencies ascending."""
+
+    amplitudes_mm: np.ndarray
+    freqs_hz: np.ndarray
+    response: np.ndarray
+    source: str = ""
+
+    def __post_init__(self):
+        a, f, h = self.amplitudes_mm, self.freqs_hz, self.response
+        if h.shape != (a.size, f.size):
+            raise ValueError(f"response shape {h.shape} != ({a.size}, {f.size})")
+
+    def select(self, amplitudes_mm) -> "FrfSet":
+        """The subset at the given amplitudes (each must be present)."""
+        idx = []
+        for amp in amplitudes_mm:
+            hit = np.flatnonzero(np.isclose(self.amplitudes_mm, amp, rtol=0, atol=1e-9))
+            if hit.size == 0:
+                raise InputError(f"{self.source or 'FRF data'}: no response measured at {amp:g} mm "
+                                 f"(have {', '.join(f'{x:g}' for x in self.amplitudes_mm)})")
+            idx.append(int(hit[0]))
+        return FrfSet(self.amplitudes_mm[idx], self.freqs_hz, self.response[idx], self.source)
+
+
+def write_csv(frf: FrfSet, path: str | Path) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with tmp.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_HEADER)
+        for i, amp in enumerate(frf.amplitudes_mm):
+            for k, f in enumerate(frf.freqs_hz):
+                h = frf.response[i, k]
+                w.writerow([f"{amp:.6g}", f"{f:.9g}", f"{h.real:.12g}", f"{h.imag:.12g}"])
+    tmp.replace(path)
+
+
+def read_csv(path: str | Path) -> FrfSet:
+    """Read and validate an FRF CSV; every problem is one line naming file and row."""
+    path = Path(path)
+    try:
+        fh = path.open(newline="")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot open FRF file ({exc.strerror})") from None
+    rows: dict[float, list[tuple[float, complex]]] = {}
+    with fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None:
+            raise InputError(f"{path}: empty file; expected header {','.join(CSV_HEADER)}")
+        if tuple(h.strip() for h in header) != CSV_HEADER:
+            raise InputError(f"{path}: row 1: header must be {','.join(CSV_HEADER)}, found {','.join(header)}")
+        for lineno, row in enumerate(reader, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            if len(row) != 4:
+                raise InputError(f"{path}: row {lineno}: expected 4 columns, found {len(row)}")
+            try:
+                amp, f, re_, im = (float(c) for c in row)
+            except ValueError:
+                raise InputError(f"{path}: row {lineno}: not a number in {','.join(row)}") from None
+            if not all(math.isfinite(v) for v in (amp, f, re_, im)):
+                raise InputError(f"{path}: row {lineno}: non-finite value in {','.join(row)}")
+            if amp <= 0:
+                raise InputError(f"{path}: row {lineno}: amplitude_mm must be > 0, found {amp:g}")
+            if f <= 0:
+                raise InputError(f"{path}: row {lineno}: frequency_hz must be > 0, found {f:g}")
+            series = rows.setdefault(amp, [])
+            if series and f <= series[-1][0]:
+                raise InputError(f"{path}: row {lineno}: frequencies must ascend within amplitude "
+                                 f"{amp:g} mm ({f:g} Hz after {series[-1][0]:g} Hz)")
+            series.append((f, complex(re_, im)))
+    return _assemble(rows, str(path))
+
+
+def _assemble(rows: dict[float, list[tuple[float, complex]]], source: str) -> FrfSet:
+    if len(rows) < 2:
+        raise InputError(f"{source}: needs responses at two or more amplitudes, found {len(rows)}")
+    amps = list(rows)
+    if amps != sorted(amps):
+        raise InputError(f"{source}: amplitudes must appear in ascending order, found {amps}")
+    grid = np.array([f for f, _ in rows[amps[0]]])
+    if grid.size < 2:
+        raise InputError(f"{source}: amplitude {amps[0]:g} mm has fewer than 2 frequencies")
+    resp = []
+    for amp in amps:
+        f = np.array([x for x, _ in rows[amp]])
+        if f.size != grid.size or not np.allclose(f, grid, rtol=1e-6):
+            raise InputError(f"{source}: amplitude {amp:g} mm is not on the same frequency grid "
+                             f"as {amps[0]:g} mm ({f.size} vs {grid.size} points)")
+        resp.append([h for _, h in rows[amp]])
+    h = np.array(resp, dtype=complex)
+    if np.any(h == 0):
+        raise InputError(f"{source}: a response is exactly zero (no signal measured)")
+    return FrfSet(np.array(amps, float), grid, h, source)

@@ -1,0 +1,79 @@
+"""The simulated rig: a Python handle on the C model, one control period per step.
+
+Inputs and outputs are those of the real rig: the analog loop set-point v_3m (m) in, the laser
+encoder and LVDT readings out.  Internal states are exposed for tests and fault injection only.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .native import rig_lib
+from .rigparams import RigParams, load_rig
+
+
+class Rig:
+    """One rig instance with its own noise generator (seeded: same seed, same numbers)."""
+
+    def __init__(self, params: RigParams | None = None, seed: int = 0):
+        self.params = params or load_rig()
+        self._ffi, self._lib = rig_lib()
+        self._p = self._ffi.new("hc_rig_params *")
+        fields = {name for name, _ in self._ffi.typeof("hc_rig_params").fields}
+        missing = fields - set(self.params.values)
+        if missing:
+            raise RuntimeError(f"rig schema and C struct disagree: {sorted(missing)}")
+        for name, value in self.params.values.items():
+            setattr(self._p, name, value)
+        code = self._lib.hc_rig_check(self._p)
+        if code != 0:
+            raise ValueError(f"rig parameters rejected by the C model (code {code})")
+        self._r = self._ffi.new("hc_rig *")
+        self._out = self._ffi.new("hc_rig_out *")
+        self.reset(seed)
+
+    @property
+    def dt(self) -> float:
+        return self.params.dt
+
+    def reset(self, seed: int = 0) -> None:
+        """Back to the hydraulic equilibrium at null, with a fresh noise sequence."""
+        self.seed = int(seed)
+        self._lib.hc_rig_init(self._r, self._p, self.seed & 0xFFFFFFFFFFFFFFFF)
+
+    @property
+    def time(self) -> float:
+        return float(self._r.t)
+
+    @property
+    def supply_scale(self) -> float:
+        return float(self._r.supply_scale)
+
+    @supply_scale.setter
+    def supply_scale(self, value: float) -> None:
+        """Fault injection: scale the supply pressure (1.0 = nominal)."""
+        self._r.supply_scale = float(value)
+
+    @property
+    def stop_hits(self) -> int:
+        """Integrator sub-steps spent beyond an end stop since reset."""
+        return int(self._r.stop_hits)
+
+    def step(self, v3m: float):
+        """Advance one control period with v_3m held; returns the full output record."""
+        self._lib.hc_rig_step(self._r, float(v3m), self._out)
+        return self._out
+
+    def state(self) -> np.ndarray:
+        return np.array(self._ffi.unpack(self._r.x, len(self._r.x)))
+
+    def run(self, v3m: np.ndarray) -> dict[str, np.ndarray]:
+        """Run the set-point sequence (one value per control period) entirely in C."""
+        u = np.ascontiguousarray(v3m, dtype=np.float64)
+        n = u.size
+        lvdt, enc, pos = (np.empty(n) for _ in range(3))
+        ptr = self._ffi.cast("double *", self._ffi.from_buffer(u))
+        self._lib.hc_rig_run(self._r, ptr, n,
+                             self._ffi.cast("double *", self._ffi.from_buffer(lvdt)),
+                             self._ffi.cast("double *", self._ffi.from_buffer(enc)),
+                             self._ffi.cast("double *", self._ffi.from_buffer(pos)))
+        return {"lvdt_m": lvdt, "encoder_m": enc, "position_m": pos}

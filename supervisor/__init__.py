@@ -1,0 +1,1 @@
+"""Operator's supervisor: Textual TUI over the firmware's telemetry link."""
