@@ -45,6 +45,12 @@ static double clamp(double x, double lo, double hi)
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
+/* tanh, skipping the call where it equals +-1 to double precision (|x| > 19.1) */
+static double tanh_sat(double x)
+{
+    return x > 19.5 ? 1.0 : (x < -19.5 ? -1.0 : tanh(x));
+}
+
 /* Turbulent orifice law sqrt(2 dp / rho) sgn(dp), made laminar for
  * |dp| << dp_laminar so that the Jacobian stays finite at dp = 0. */
 static double orifice_speed(double dp, double dp_lam, double rho)
@@ -58,6 +64,22 @@ typedef struct {
     double noise_v;  /* LVDT noise held over the sub-step, V */
     double p_supply; /* supply pressure over the sub-step, Pa */
 } hc_inputs;
+
+void hc_rig_valve_flows(const hc_rig_params *p, double xs, double p1, double p2, double ps,
+                        double *q1, double *q2)
+{
+    double xsc = clamp(xs, -p->valve_x_spool_max, p->valve_x_spool_max);
+    double xe = xsc;
+    if (p->valve_null_width > 0.0)
+        xe -= p->valve_null_gain_deficit * p->valve_null_width * tanh_sat(xsc / p->valve_null_width);
+    double pos = xe > 0.0 ? xe : 0.0, neg = xe < 0.0 ? -xe : 0.0;
+    double cdw = p->valve_c_d * p->valve_w_area;
+    double pt = p->hydraulics_p_tank, dpl = p->valve_dp_laminar, rho = p->hydraulics_rho;
+    *q1 = cdw * ((p->valve_x_leak + pos) * orifice_speed(ps - p1, dpl, rho)
+               - (p->valve_x_leak + neg) * orifice_speed(p1 - pt, dpl, rho));
+    *q2 = cdw * ((p->valve_x_leak + neg) * orifice_speed(ps - p2, dpl, rho)
+               - (p->valve_x_leak + pos) * orifice_speed(p2 - pt, dpl, rho));
+}
 
 static void rhs(const hc_rig_params *p, const hc_inputs *u, const double *x, double *dx)
 {
@@ -83,26 +105,16 @@ static void rhs(const hc_rig_params *p, const hc_inputs *u, const double *x, dou
     /* the nozzle flow saturates progressively as the flapper nears a nozzle:
      * spool speed = R tanh(k_pilot x_f / R), R = k_pilot x_flapper_max */
     double vs_max = p->valve_k_pilot * p->valve_x_flapper_max;
-    double vs = vs_max * tanh(p->valve_k_pilot * x[HC_X_F] / vs_max);
+    double vs = vs_max * tanh_sat(p->valve_k_pilot * x[HC_X_F] / vs_max);
     if ((xs >= p->valve_x_spool_max && vs > 0.0) || (xs <= -p->valve_x_spool_max && vs < 0.0))
         vs = 0.0;
     dx[HC_X_S] = vs;
 
     /* main stage metering edges with reduced null flow gain and leakage */
-    double xsc = clamp(xs, -p->valve_x_spool_max, p->valve_x_spool_max);
-    double xe = xsc;
-    if (p->valve_null_width > 0.0)
-        xe -= p->valve_null_gain_deficit * p->valve_null_width * tanh(xsc / p->valve_null_width);
-    double pos = xe > 0.0 ? xe : 0.0, neg = xe < 0.0 ? -xe : 0.0;
-    double cdw = p->valve_c_d * p->valve_w_area;
     double p1 = x[HC_X_P1] > p->hydraulics_p_min ? x[HC_X_P1] : p->hydraulics_p_min;
     double p2 = x[HC_X_P2] > p->hydraulics_p_min ? x[HC_X_P2] : p->hydraulics_p_min;
-    double ps = u->p_supply, pt = p->hydraulics_p_tank;
-    double dpl = p->valve_dp_laminar, rho = p->hydraulics_rho;
-    double q1 = cdw * ((p->valve_x_leak + pos) * orifice_speed(ps - p1, dpl, rho)
-                     - (p->valve_x_leak + neg) * orifice_speed(p1 - pt, dpl, rho));
-    double q2 = cdw * ((p->valve_x_leak + neg) * orifice_speed(ps - p2, dpl, rho)
-                     - (p->valve_x_leak + pos) * orifice_speed(p2 - pt, dpl, rho));
+    double q1, q2;
+    hc_rig_valve_flows(p, xs, p1, p2, u->p_supply, &q1, &q2);
 
     /* chambers: volumes change with piston position */
     double a = p->actuator_area, xp = x[HC_X_P], v = x[HC_X_V];
@@ -121,8 +133,9 @@ static void rhs(const hc_rig_params *p, const hc_inputs *u, const double *x, dou
 
     /* piston: viscous + Coulomb/Stribeck friction (smoothed sign), end stops */
     double vr = v / p->actuator_v_stribeck;
-    double f_fric = (p->actuator_f_coulomb + (p->actuator_f_static - p->actuator_f_coulomb) * exp(-vr * vr))
-                  * tanh(v / p->actuator_v_smooth) + p->actuator_b_viscous * v;
+    double stribeck = vr * vr < 745.0 ? exp(-vr * vr) : 0.0;
+    double f_fric = (p->actuator_f_coulomb + (p->actuator_f_static - p->actuator_f_coulomb) * stribeck)
+                  * tanh_sat(v / p->actuator_v_smooth) + p->actuator_b_viscous * v;
     double f_stop = 0.0, hs = p->actuator_half_stroke;
     if (xp > hs) f_stop = -p->actuator_k_stop * (xp - hs) - (v > 0.0 ? p->actuator_c_stop * v : 0.0);
     if (xp < -hs) f_stop = -p->actuator_k_stop * (xp + hs) - (v < 0.0 ? p->actuator_c_stop * v : 0.0);
@@ -243,4 +256,13 @@ void hc_rig_run(hc_rig *r, const double *v3m, int64_t n,
         if (encoder_m) encoder_m[k] = o.encoder_m;
         if (position_m) position_m[k] = o.position_m;
     }
+}
+
+void hc_rig_derivatives(const hc_rig *r, double v3m, double *dx)
+{
+    hc_inputs u;
+    u.v3m = v3m;
+    u.noise_v = 0.0;
+    u.p_supply = r->supply_scale * r->p.hydraulics_p_supply;
+    rhs(&r->p, &u, r->x, dx);
 }

@@ -113,4 +113,11 @@ void hc_rig_run_sine(hc_rig *r, double amplitude_m, double freq_hz, double t0, i
 void hc_rig_run(hc_rig *r, const double *v3m, int64_t n,
                 double *lvdt_m, double *encoder_m, double *position_m);
 
+/* Flows into chambers 1 and 2 (m^3/s) at spool position xs and the given
+ * pressures: the main stage's metering law on its own, for tests. */
+void hc_rig_valve_flows(const hc_rig_params *p, double xs, double p1, double p2, double ps,
+                        double *q1, double *q2);
+/* State derivative at the current state, noise and ripple off (for tests). */
+void hc_rig_derivatives(const hc_rig *r, double v3m, double *dx);
+
 #endif

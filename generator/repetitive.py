@@ -1,0 +1,213 @@
+"""Plug-in repetitive controller of eqs. (16)-(18), (21) (Tsao & Tomizuka; paper Sec. V).
+
+Polynomials are coefficient arrays in ascending powers of z^-1: A_cl = [1, a1, ...] means
+A_cl(z^-1) = 1 + a1 z^-1 + ... (the paper writes 1 - a1 z^-1 - ...; only the sign convention
+differs).  The closed loop is T_o(z^-1) = z^-d B_cl(z^-1) / A_cl(z^-1).
+
+Design (B_cl^- = B_cl, B_cl^+ = 1, so M is an FIR):
+    M(z^-1) = k_r z^d A_cl(z^-1) B_cl(z) / b,   b = (sum |b_i|)^2
+    K_rep   = M Q z^-N / (1 - Q z^-N)
+The z^d, implicit in eq. (17) as printed, is Tsao & Tomizuka's: with it M T_o = k_r B_cl(z^-1) B_cl(z) / b
+is real and in [0, k_r], so the repetitive loop 1 + Q (M T_o - 1) z^-N is stable for |Q| <= 1 and
+0 < k_r < 2.  M and Q together advance by L = d + m + q samples; the memory z^-N pays for it
+(causal as long as N > L).
+
+The plug-in output u_rc is added to the tracking error e = r - y at the feedback controller's
+input, giving S = S_o (1 - Q z^-N) / (1 + Q (M T_o - 1) z^-N) (eq. 21 with K_ff = 0).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Zero-phase low-pass candidates, mildest first: symmetric taps [q_-h .. q_0 .. q_h].
+Q_CANDIDATES = (
+    ("Q=1", (1.0,)),
+    ("[0.05 0.9 0.05]", (0.05, 0.9, 0.05)),
+    ("[0.1 0.8 0.1]", (0.1, 0.8, 0.1)),
+    ("[0.25 0.5 0.25]", (0.25, 0.5, 0.25)),
+    ("binomial-5", (1 / 16, 4 / 16, 6 / 16, 4 / 16, 1 / 16)),
+    ("binomial-7", tuple(np.array([1, 6, 15, 20, 15, 6, 1]) / 64)),
+    ("binomial-9", tuple(np.array([1, 8, 28, 56, 70, 56, 28, 8, 1]) / 256)),
+)
+
+
+def poly_response(coeffs, omega, lead: int = 0) -> np.ndarray:
+    """Response of sum_j c_j z^-(j - lead) at z = e^{j omega} (omega in rad/sample)."""
+    c = np.asarray(coeffs, complex)
+    w = np.asarray(omega, float)
+    j = np.arange(c.size) - lead
+    return np.exp(-1j * np.multiply.outer(w, j)) @ c
+
+
+def q_response(q_taps, omega) -> np.ndarray:
+    """Real response of a symmetric (zero-phase) filter centred on its middle tap."""
+    q = np.asarray(q_taps, float)
+    return poly_response(q, omega, lead=(q.size - 1) // 2).real
+
+
+def closed_loop_bound(m_ol, s_o, t_o) -> np.ndarray:
+    """M_cl(w) = |W S_o| / (1 - |W T_o|) with |W| = m_ol: the closed-loop multiplicative bound.
+
+    For P = (1 + Delta W) P_o, |Delta| <= 1: T = T_o (1 + Delta W) / (1 + Delta W T_o), so
+    T / T_o - 1 = Delta W S_o / (1 + Delta W T_o), whose worst case is |W S_o| / (1 - |W T_o|).
+    Valid only where |W T_o| < 1 (feedback robustly stable); elsewhere it is +inf.
+    """
+    m = np.abs(np.asarray(m_ol, float))
+    s, t = np.abs(np.asarray(s_o)), np.abs(np.asarray(t_o))
+    den = 1.0 - m * t
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(den > 0, m * s / np.where(den > 0, den, 1.0), np.inf)
+
+
+@dataclass(frozen=True)
+class QChoice:
+    name: str
+    taps: tuple
+    margin: float          # min over the grid of 1 / M_cl - |Q| (> 0 means (18) holds)
+
+
+def choose_q(omega, m_cl, candidates=Q_CANDIDATES) -> QChoice:
+    """Mildest candidate with |Q(w)| < 1 / M_cl(w) on the whole grid (condition 18); grid should reach Nyquist."""
+    w = np.asarray(omega, float)
+    mcl = np.asarray(m_cl, float)
+    if w.shape != mcl.shape or w.size == 0:
+        raise ValueError("omega and m_cl must be equal-length, non-empty arrays")
+    if w.max() < np.pi * (1 - 1e-9):
+        raise ValueError(f"frequency grid must reach Nyquist (pi rad/sample), stops at {w.max():.4g}")
+    with np.errstate(divide="ignore"):
+        inv = np.where(mcl > 0, 1.0 / mcl, np.inf)
+    worst = None
+    for name, taps in candidates:
+        margin = float(np.min(inv - np.abs(q_response(taps, w))))
+        if margin > 0:
+            return QChoice(name, tuple(taps), margin)
+        worst = (name, margin)
+    i = int(np.argmin(inv))
+    raise ValueError(f"no Q candidate satisfies |Q| < 1/M_cl (even {worst[0]} misses by {-worst[1]:.3g}); "
+                     f"M_cl peaks at {mcl[i]:.3g} at {w[i]:.3g} rad/sample")
+
+
+@dataclass(frozen=True)
+class RepetitiveDesign:
+    """K_rep of eq. (17) for T_o = z^-d B_cl / A_cl: M as FIR taps m_taps[i] on z^-(i - m_lead)."""
+
+    n: int
+    d: int
+    b_cl: np.ndarray
+    a_cl: np.ndarray
+    q_taps: np.ndarray
+    k_r: float
+    m_taps: np.ndarray
+    m_lead: int            # M(z^-1) = sum_i m_taps[i] z^-(i - m_lead); m_lead = d + deg B_cl
+    b_norm: float          # b = (sum |b_i|)^2
+
+    @property
+    def q_half(self) -> int:
+        return (self.q_taps.size - 1) // 2
+
+    @property
+    def lead(self) -> int:
+        """Total advance of M Q that the N-step memory must cover."""
+        return self.m_lead + self.q_half
+
+    def t_o(self, omega) -> np.ndarray:
+        return poly_response(np.r_[np.zeros(self.d), self.b_cl], omega) / poly_response(self.a_cl, omega)
+
+    def m(self, omega) -> np.ndarray:
+        return poly_response(self.m_taps, omega, self.m_lead)
+
+    def q(self, omega) -> np.ndarray:
+        return q_response(self.q_taps, omega)
+
+
+def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0) -> RepetitiveDesign:
+    """Repetitive controller for T_o = z^-d B_cl / A_cl, N samples a period."""
+    b = np.atleast_1d(np.asarray(b_cl, float))
+    a = np.atleast_1d(np.asarray(a_cl, float))
+    q = np.atleast_1d(np.asarray(q_taps, float))
+    if b.size == 0 or b[0] == 0:
+        raise ValueError("B_cl must start with b0 != 0 (put pure delays in d)")
+    if a.size == 0 or a[0] == 0:
+        raise ValueError("A_cl must start with a non-zero coefficient")
+    if a[0] != 1.0:
+        b, a = b / a[0], a / a[0]
+    if int(d) != d or d < 0:
+        raise ValueError(f"delay d must be a non-negative integer, got {d}")
+    if q.size % 2 != 1 or not np.allclose(q, q[::-1]):
+        raise ValueError(f"Q must be symmetric with an odd number of taps (zero phase), got {q}")
+    if abs(q.sum() - 1) > 1e-9 or np.any(np.abs(q_response(q, np.linspace(0, np.pi, 257))) > 1 + 1e-9):
+        raise ValueError(f"Q must have unit DC gain and |Q| <= 1, got {q}")
+    if not 0 < k_r < 2:
+        raise ValueError(f"repetitive gain k_r must be in (0, 2), got {k_r}")
+    if np.any(np.abs(np.roots(a)) >= 1) if a.size > 1 else False:
+        raise ValueError("T_o must be stable: A_cl has roots on or outside the unit circle")
+    bn = float(np.sum(np.abs(b)) ** 2)
+    # A_cl(z^-1) B_cl(z): B_cl(z) = sum b_i z^{+i}; with reversed taps it is a z^-1 polynomial led by m.
+    taps = k_r * np.convolve(b[::-1], a) / bn
+    d, n = int(d), int(n)
+    lead = d + b.size - 1
+    design_ = RepetitiveDesign(n, d, b, a, q, float(k_r), taps, lead, bn)
+    if n <= design_.lead:
+        raise ValueError(f"period N={n} must exceed the advance d + m + q = {design_.lead}")
+    return design_
+
+
+def s_nom(omega, des: RepetitiveDesign, s_o=None, po_kff=None) -> np.ndarray:
+    """Eq. (21): S_nom = S_o (1 - P_o K_ff) (1 - Q z^-N) / (1 + Q (M T_o - 1) z^-N).
+
+    s_o defaults to 1 - T_o; po_kff (the response of P_o K_ff) defaults to 0 (no feedforward).
+    """
+    w = np.asarray(omega, float)
+    t = des.t_o(w)
+    s = 1 - t if s_o is None else np.asarray(s_o)
+    ff = 0 if po_kff is None else np.asarray(po_kff)
+    q = des.q(w)
+    zn = np.exp(-1j * w * des.n)
+    return s * (1 - ff) * (1 - q * zn) / (1 + q * (des.m(w) * t - 1) * zn)
+
+
+class RepetitiveController:
+    """Per-sample K_rep = M Q z^-N / (1 - Q z^-N); mirrors the generated C.
+
+    Causal form.  With s[k] = v[k] + e[k] kept in memory,
+        v[k]    = sum_i q_i s[k - N - i]                 (i = -h..h)
+        u_rc[k] = sum_j g_j s[k - N - j]                 (g = M * Q, j = -L..J)
+    so v = Q z^-N (v + e) and u_rc = M v.  Every index is <= k - N + L < k, so nothing at time k
+    is needed: step(e[k]) first computes u_rc[k] and v[k] from memory, then stores s[k].
+    State: one circular buffer of N + J samples (J = non-negative tail of M Q; s older than k - N),
+    zero at reset (the controller starts with no learned correction).
+    """
+
+    def __init__(self, des: RepetitiveDesign):
+        self.des = des
+        q = des.q_taps
+        g = np.convolve(des.m_taps, q)                 # taps on z^-(i - L), L = m_lead + q_half
+        self._g = g
+        self._g_lead = des.lead
+        self._q = q
+        self._q_lead = des.q_half
+        # oldest index needed: k - N - J, J = max tail of g and q
+        self._tail = max(g.size - 1 - self._g_lead, q.size - 1 - self._q_lead, 0)
+        self.size = des.n + self._tail
+        self.reset()
+
+    def reset(self) -> None:
+        self._buf = np.zeros(self.size)
+        self._k = 0                                    # sample counter (write position = k % size)
+
+    def _taps_dot(self, taps, lead) -> float:
+        # s[k - N - j] for j = i - lead  ->  buffer index (k - N - i + lead) % size
+        idx = (self._k - self.des.n + lead - np.arange(taps.size)) % self.size
+        return float(taps @ self._buf[idx])
+
+    def step(self, e: float) -> float:
+        u = self._taps_dot(self._g, self._g_lead)
+        v = self._taps_dot(self._q, self._q_lead)
+        self._buf[self._k % self.size] = v + float(e)
+        self._k += 1
+        return u
+
+    def run(self, e) -> np.ndarray:
+        return np.array([self.step(x) for x in np.asarray(e, float)])

@@ -1,0 +1,20 @@
+"""Shared fixtures: the default rig's measured FRF is made once per test session."""
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="session")
+def default_frf():
+    from sim.measure import measure_rig
+    from sim.rigparams import load_rig
+
+    return measure_rig(load_rig(), (0.5, 1, 2, 3, 4, 5), seed=0, show_progress=False)
+
+
+@pytest.fixture(scope="session")
+def default_frf_csv(default_frf, tmp_path_factory):
+    from sim.frf import write_csv
+
+    path = tmp_path_factory.mktemp("frf") / "frf.csv"
+    write_csv(default_frf, path)
+    return path
