@@ -14,7 +14,11 @@ Fit criterion: complex log error log(P/P_o) (real part = log-magnitude error, im
 phase error, principal branch so no phase unwrapping of noisy data is needed), weighted by
 1/(M + 0.05) (where the data already disagree, model error matters less) and by min(1, |P_o|/(0.05
 max|P_o|)) (near-zero, noise-dominated high-frequency points are down-weighted: there the loop has
-no gain and W_r may be large).  Local minima are handled by a seeded multi-start.
+no gain and W_r may be large).  Dampings are bounded below by ZETA_MIN: the data (1-500 Hz) cannot
+justify an undamped mode, and the fitter otherwise parks one just above the band to chase noise;
+for the same reason a penalty keeps |P| from rising above its band-edge value between 1.1 and 2.5
+times the top frequency (the loop's modes are observed in the band; the LVDT is well damped).
+Local minima are handled by a seeded multi-start.
 """
 from __future__ import annotations
 
@@ -28,6 +32,7 @@ LVDT_DEN = np.array([1.0, 1.40e4, 8.95e7, 2.82e11])
 """Eq. (1): LVDT dynamics, descending powers of s."""
 
 N_SECTIONS = 4  # 8th order
+ZETA_MIN = 0.05
 
 
 def freq_response(num, den, w_rad_s) -> np.ndarray:
@@ -111,15 +116,18 @@ def fit_nominal(freqs_hz, p_o, m=None, *, n_starts: int = 12, seed: int = 0) -> 
     m = np.zeros(w.size) if m is None else np.asarray(m, float)
     s = 1j * w
     wt = _weights(p_o, m)
-    wt2 = np.r_[wt, wt]
+
+    s_ext = 1j * w[-1] * np.linspace(1.1, 2.5, 8)
 
     def residual(x):
         r = np.log(_sections_response(x, s) / p_o)
-        return np.r_[r.real, r.imag] * wt2
+        # No unobserved resonance: beyond the band the model must not rise above its edge value.
+        rise = np.log(np.abs(_sections_response(x, s_ext))) - np.log(np.abs(_sections_response(x, s[-1:])))
+        return np.r_[r.real * wt, r.imag * wt, 10.0 * np.maximum(rise, 0.0)]
 
     rng = np.random.default_rng(seed)
     best = None
-    bounds = (np.tile([np.log(w[0] / 10), np.log(1e-3)], N_SECTIONS),
+    bounds = (np.tile([np.log(w[0] / 10), np.log(ZETA_MIN)], N_SECTIONS),
               np.tile([np.log(w[-1] * 20), np.log(50.0)], N_SECTIONS))
     for x0 in _starts(w[0] * 5, w[-1] * 3, n_starts, rng):
         x0 = np.clip(x0, bounds[0] + 1e-6, bounds[1] - 1e-6)
@@ -154,8 +162,12 @@ def _wr_coeffs(x):
     return np.array([n0, n0 * 2 * zz * wz, n0 * wz**2]), np.array([1.0, 2 * zp * wp, wp**2])
 
 
+_WR_LO = np.log([1e-8, 1e-2, 1e-3, 1e-2, 1e-3])
+_WR_HI = np.log([1e4, 1e7, 1e3, 1e7, 1e3])
+
+
 def _wr_logmag(x, w):
-    n0, wz, zz, wp, zp = np.exp(x)
+    n0, wz, zz, wp, zp = np.exp(np.clip(x, _WR_LO, _WR_HI))
     w2 = w * w
     return (np.log(n0) + 0.5 * np.log((wz**2 - w2) ** 2 + (2 * zz * wz) ** 2 * w2)
             - 0.5 * np.log((wp**2 - w2) ** 2 + (2 * zp * wp) ** 2 * w2))
@@ -171,11 +183,17 @@ def fit_wr(freqs_hz, m) -> WrFit:
     Minimises sum_k log(|W_r(jw_k)|/M_k) (the integral of the log-gap over log-spaced points)
     subject to log|W_r(jw_k)| >= log M_k, SLSQP from a grid of feasible starts; parametrised by
     n0, zero and pole natural frequencies and dampings (logs), so W_r is always stable and
-    minimum phase.  Finally n0 is scaled so the bound holds exactly at every point."""
-    w = 2 * np.pi * np.asarray(freqs_hz, float)
-    m = np.maximum(np.asarray(m, float), M_FLOOR)
-    if m.shape != w.shape or not np.all(np.isfinite(m)):
+    minimum phase.  Assumption: beyond the measured band the uncertainty stays at least at its
+    band-edge level, so 8 points up to 20x the top frequency carry M = M(last) in both objective
+    and constraint (this also keeps W_r's unobserved asymptote n0 sensible).  Finally n0 is
+    scaled so the bound holds exactly at every point."""
+    w_data = 2 * np.pi * np.asarray(freqs_hz, float)
+    m_data = np.maximum(np.asarray(m, float), M_FLOOR)
+    if m_data.shape != w_data.shape or not np.all(np.isfinite(m_data)):
         raise ValueError("M must be finite and on the frequency grid")
+    w_ext = w_data[-1] * np.logspace(0, np.log10(20), 9)[1:]
+    w = np.r_[w_data, w_ext]
+    m = np.r_[m_data, np.full(w_ext.size, m_data[-1])]
     logm = np.log(m)
     best_x, best_f = None, np.inf
     cons = {"type": "ineq", "fun": lambda x: _wr_logmag(x, w) - logm}
@@ -188,13 +206,13 @@ def fit_wr(freqs_hz, m) -> WrFit:
             sol = minimize(lambda x: np.sum(_wr_logmag(x, w) - logm), x0, method="SLSQP",
                            constraints=[cons], options={"maxiter": 300, "ftol": 1e-10})
             x = sol.x if np.all(np.isfinite(sol.x)) else x0
-            x = np.clip(x, np.log([1e-8, 1e-2, 1e-3, 1e-2, 1e-3]), np.log([1e4, 1e7, 1e3, 1e7, 1e3]))
+            x = np.clip(x, _WR_LO, _WR_HI)
             x[0] += max(0.0, np.max(logm - _wr_logmag(x, w))) * (1 + 1e-9) + 1e-12
             f = np.sum(_wr_logmag(x, w) - logm)
             if f < best_f:
                 best_x, best_f = x, f
     num, den = _wr_coeffs(best_x)
-    mag = np.abs(freq_response(num, den, w))
-    if np.any(mag < m * (1 - 1e-9)):
+    mag = np.abs(freq_response(num, den, w_data))
+    if np.any(mag < m_data * (1 - 1e-9)):
         raise ArithmeticError("W_r fit does not bound M")
-    return WrFit(num, den, 20 * np.log10(mag / m))
+    return WrFit(num, den, 20 * np.log10(mag / m_data))

@@ -1,0 +1,121 @@
+"""Closed-loop simulation: a discrete controller (Fig. 1 structure) against the nonlinear rig.
+
+Controller structure, one sample every T:
+    e      = r - y                              (y: laser encoder)
+    u_rc   = K_rep e                            (repetitive plug-in, optional)
+    v_3m   = K_fb (e + u_rc) + K_ff r_preview   (feedforward plug-in, optional)
+so that the nominal error is S_o (1 - P_o K_ff) (1 - Q z^-N) / (1 + Q (M T_o - 1) z^-N) r, the
+paper's eq. (21).  This Python version is the reference the generated C must reproduce; both take
+the same suite JSON.  The feedback is a cascade of second-order sections in transposed direct
+form II (each section {b0, b1, b2, a1, a2}, a0 = 1).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from .rig import Rig
+
+
+class SosFilter:
+    """Cascade of biquads, transposed direct form II, one sample per call."""
+
+    def __init__(self, sos):
+        sos = np.atleast_2d(np.asarray(sos, float))
+        if sos.shape[1] != 6 or not np.allclose(sos[:, 3], 1.0):
+            raise ValueError("sos rows must be [b0, b1, b2, 1, a1, a2]")
+        self.b = sos[:, 0:3].copy()
+        self.a = sos[:, 4:6].copy()
+        self.z = np.zeros((sos.shape[0], 2))
+
+    def reset(self) -> None:
+        self.z[:] = 0.0
+
+    def step(self, x: float) -> float:
+        b, a, z = self.b, self.a, self.z
+        for s in range(b.shape[0]):
+            y = b[s, 0] * x + z[s, 0]
+            z[s, 0] = b[s, 1] * x - a[s, 0] * y + z[s, 1]
+            z[s, 1] = b[s, 2] * x - a[s, 1] * y
+            x = y
+        return x
+
+
+class PlugIn(Protocol):
+    def reset(self) -> None: ...
+
+
+@dataclass
+class ReferenceController:
+    """Feedback K_fb with optional repetitive (rc) and feedforward (ff) plug-ins.
+
+    u_limit_m saturates v_3m (the DAC range); while saturated the repetitive memory is not
+    allowed to learn the saturated error (anti-windup: the plug-in output is frozen).
+    """
+
+    feedback: SosFilter
+    rc: object | None = None
+    ff: object | None = None
+    u_limit_m: float = 0.02
+    saturated: bool = field(default=False, init=False)
+
+    @property
+    def preview(self) -> int:
+        return int(getattr(self.ff, "preview", 0)) if self.ff is not None else 0
+
+    def reset(self) -> None:
+        self.feedback.reset()
+        for plug in (self.rc, self.ff):
+            if plug is not None:
+                plug.reset()
+
+    def step(self, r_preview: np.ndarray, y: float) -> float:
+        """r_preview[0] is r[k]; r_preview[1:] the future points the feedforward may use."""
+        e = float(r_preview[0]) - y
+        u_rc = self.rc.step(e, frozen=self.saturated) if self.rc is not None else 0.0
+        u = self.feedback.step(e + u_rc)
+        if self.ff is not None:
+            u += self.ff.step(r_preview)
+        self.saturated = abs(u) > self.u_limit_m
+        return float(np.clip(u, -self.u_limit_m, self.u_limit_m))
+
+
+@dataclass
+class LoopRecord:
+    reference_m: np.ndarray
+    position_m: np.ndarray   # laser encoder reading
+    command_m: np.ndarray    # v_3m
+    unstable: bool
+    reason: str = ""
+
+    @property
+    def error_m(self) -> np.ndarray:
+        return self.reference_m - self.position_m
+
+
+def run_loop(rig: Rig, controller: ReferenceController, reference_m: np.ndarray,
+             divergence_m: float = 0.02) -> LoopRecord:
+    """Run the loop for len(reference_m) samples (the reference array must include the preview
+    tail).  Stops early and says why if the loop diverges (a bounded run, a clear verdict)."""
+    ref = np.asarray(reference_m, float)
+    p = controller.preview
+    n = ref.size - p
+    y = np.zeros(n)
+    u = np.zeros(n)
+    enc = 0.0
+    for k in range(n):
+        u[k] = controller.step(ref[k:k + p + 1], enc)
+        out = rig.step(u[k])
+        enc = out.encoder_m
+        y[k] = enc
+        if not np.isfinite(enc) or abs(enc - ref[k]) > divergence_m or rig.stop_hits:
+            why = "end stop hit" if rig.stop_hits else f"|error| > {divergence_m * 1e3:g} mm"
+            return LoopRecord(ref[:k + 1], y[:k + 1], u[:k + 1], True, f"diverged at t = {k * rig.dt:.3f} s ({why})")
+    # a loop that keeps growing without crossing the bound is also unstable
+    tail = np.abs(ref[:n] - y)[-n // 4:]
+    head = np.abs(ref[:n] - y)[n // 2: n // 2 + n // 4]
+    if tail.size and head.size and np.max(tail) > 5 * max(np.max(head), 20e-6):
+        return LoopRecord(ref[:n], y, u, True, "error growing at the end of the run")
+    return LoopRecord(ref[:n], y, u, False)
