@@ -32,8 +32,8 @@ LIFT_M = 9.4e-3
 MAX_SPEED_M_S = 1.2
 MAX_ACCEL_M_S2 = 1000.0
 BASE_RADIUS_M = 17.5e-3
-NOSE_RADIUS_M = 1.37592e-3          # fitted by fit_lobe(); tests check the fit reproduces these
-FLANK_RADIUS_M = 43.6261e-3
+NOSE_RADIUS_M = 1.37599e-3          # fitted by fit_lobe(); tests check the fit reproduces these
+FLANK_RADIUS_M = 43.6279e-3
 FLAT_HARMONICS = 20
 ZERO_FROM_HARMONIC = 27
 _DENSE = 4096                       # dense polar sampling of the arc cam before filtering
@@ -88,11 +88,13 @@ def _lobe(n, r_nose, r_flank):
     theta = 2 * np.pi * np.arange(_DENSE) / _DENSE
     spec = np.fft.rfft(arc_cam_lift(theta - np.pi, r_nose=r_nose, r_flank=r_flank))  # nose at 180 deg
     kmax = ZERO_FROM_HARMONIC
+    lobe = spec[:kmax] * _lobe_window(np.arange(kmax))
+    dense = np.fft.irfft(lobe, _DENSE)              # offset and scale from the continuous profile
+    lo, hi = dense.min(), dense.max()
     out = np.zeros(n // 2 + 1, complex)
-    out[:kmax] = spec[:kmax] * _lobe_window(np.arange(kmax)) * (n / _DENSE)
+    out[:kmax] = lobe * (n / _DENSE)
     x = np.fft.irfft(out, n)
-    x -= x.min()
-    return x * (LIFT_M / x.max())
+    return (x - lo) * (LIFT_M / (hi - lo))
 
 
 def synth_cam(n: int = 200) -> np.ndarray:
@@ -160,11 +162,15 @@ def load_cam_csv(path, n: int = 200, max_harmonic: int | None = None) -> np.ndar
     the gap left before 360 may not exceed twice the median spacing.  Uniform angles are resampled
     by Fourier interpolation, others by a periodic cubic spline.
 
-    Discontinuity criterion (Bernstein's inequality): a profile band-limited to K harmonics with
-    peak-to-peak range P has |dx/dtheta| <= K P / 2, so neighbours dtheta apart can differ by at
-    most K (P/2) dtheta.  A larger jump cannot come from any profile band-limited to
+    Discontinuity criterion (Bernstein's inequality): a profile band-limited to K harmonics whose
+    distance from mid-range is at most A (taken as half the sampled range) has |x'| <= K A and
+    |x''| <= K^2 A (per radian).  Neighbours dtheta apart may then differ by at most K A dtheta, and
+    twice the second divided difference over three neighbours (= x'' somewhere between them) may not
+    exceed K^2 A.  A row breaking either cannot come from any profile band-limited to
     K = max_harmonic (default n // 4, half the Nyquist harmonic of the target resolution) and is
-    rejected as a discontinuity.
+    rejected as a discontinuity.  The second test is the sharp one for finely sampled files (a 2 mm
+    step in 0.5 deg rows of the 9.4 mm cam); on coarse files only gross jumps can be told apart
+    from fast motion.
     """
     path = Path(path)
     n = int(n)
@@ -220,17 +226,36 @@ def load_cam_csv(path, n: int = 200, max_harmonic: int | None = None) -> np.ndar
     if step[-1] > 2 * med + ANGLE_TOL_DEG:
         raise InputError(f"{path}: row {linenos[-1]}: angles do not cover the revolution: last at {ang[-1]:g} deg "
                          f"leaves a {step[-1]:g} deg gap before 360 (median spacing {med:g} deg)")
-    span = float(np.ptp(lift))
-    jumps = np.abs(np.diff(np.append(lift, lift[0])))
-    allowed = kmax * (span / 2) * np.radians(step)
-    bad = np.flatnonzero(jumps > allowed * (1 + 1e-9))
-    if bad.size:
-        i = int(bad[np.argmax(jumps[bad] / allowed[bad])])
-        j = (i + 1) % len(lifts)
-        raise InputError(f"{path}: row {linenos[j]}: discontinuous: lift jumps {jumps[i]:g} mm from row "
-                         f"{linenos[i]} over {step[i]:g} deg; a profile of <= {kmax} harmonics moves at most "
-                         f"{allowed[i]:g} mm there")
+    _check_continuity(path, np.radians(closed), np.append(lift, lift[0]), linenos, kmax)
     return _resample(ang, lift, n) * 1e-3
+
+
+def _check_continuity(path, th, x, linenos, kmax):
+    """Bernstein bounds on first and second differences of the closed (wrapped) profile th, x."""
+    amp = float(np.ptp(x)) / 2
+    h = np.diff(th)
+    dx = np.diff(x)
+    m = len(linenos)
+
+    def row(i):                                         # the closing point (index m) is row 0 again
+        return linenos[i % m]
+
+    allowed1 = kmax * amp * h * (1 + 1e-9)
+    slope = dx / h
+    curv = 2 * (np.roll(slope, -1) - slope) / (np.roll(h, -1) + h)   # x'' near point i+1
+    allowed2 = kmax ** 2 * amp * (1 + 1e-9)
+    r1 = np.abs(dx) / np.where(allowed1 > 0, allowed1, np.inf)
+    r2 = np.abs(curv) / allowed2 if allowed2 > 0 else np.zeros_like(curv)
+    if r1.max() <= 1 and r2.max() <= 1:
+        return
+    if r1.max() > 1:
+        i = int(np.argmax(r1))
+    else:                                               # worst curvature at i+1: blame its larger step
+        c = int(np.argmax(r2))
+        i = c if abs(dx[c]) >= abs(dx[(c + 1) % m]) else (c + 1) % m
+    raise InputError(f"{path}: row {row(i + 1)}: discontinuous: lift jumps {dx[i]:+.6g} mm from row {row(i)} "
+                     f"over {np.degrees(h[i]):.4g} deg, more than any profile of <= {kmax} harmonics with this "
+                     f"range allows (Bernstein bound; smooth the file or sample it more finely)")
 
 
 def _resample(ang_deg, values, n):

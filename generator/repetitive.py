@@ -89,6 +89,18 @@ def choose_q(omega, m_cl, candidates=Q_CANDIDATES) -> QChoice:
                      f"M_cl peaks at {mcl[i]:.3g} at {w[i]:.3g} rad/sample")
 
 
+def robust_rc_level(omega, des: "RepetitiveDesign", m_cl) -> float:
+    """max_w |Q| (|1 - M T_o| + |M T_o| M_cl): the repetitive loop is robustly stable if < 1.
+
+    With T = T_o (1 + Delta W_cl), |Delta| <= 1, the characteristic 1 + Q (M T - 1) z^-N has no
+    roots outside the circle if |Q (1 - M T)| < 1 (small gain); this is its worst case.  Since
+    0 <= M T_o <= 1, (18) implies it; it is the sharper check an integrator can use.
+    """
+    w = np.asarray(omega, float)
+    mt = des.m(w) * des.t_o(w)
+    return float(np.max(np.abs(des.q(w)) * (np.abs(1 - mt) + np.abs(mt) * np.asarray(m_cl, float))))
+
+
 @dataclass(frozen=True)
 class RepetitiveDesign:
     """K_rep of eq. (17) for T_o = z^-d B_cl / A_cl: M as FIR taps m_taps[i] on z^-(i - m_lead)."""

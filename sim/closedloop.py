@@ -20,25 +20,35 @@ from .rig import Rig
 
 
 class SosFilter:
-    """Cascade of biquads, transposed direct form II, one sample per call."""
+    """Cascade of biquads, transposed direct form II, one sample per call.
+
+    Rows are scipy's [b0, b1, b2, 1, a1, a2]; per section
+        y = b0 x + z0;  z0 = b1 x - a1 y + z1;  z1 = b2 x - a2 y.
+    Coefficients are held as Python floats: a per-sample loop over numpy scalars is 10x slower.
+    """
 
     def __init__(self, sos):
         sos = np.atleast_2d(np.asarray(sos, float))
-        if sos.shape[1] != 6 or not np.allclose(sos[:, 3], 1.0):
+        if sos.ndim != 2 or sos.shape[1] != 6 or not np.allclose(sos[:, 3], 1.0):
             raise ValueError("sos rows must be [b0, b1, b2, 1, a1, a2]")
-        self.b = sos[:, 0:3].copy()
-        self.a = sos[:, 4:6].copy()
-        self.z = np.zeros((sos.shape[0], 2))
+        if not np.all(np.isfinite(sos)):
+            raise ValueError("sos coefficients must be finite")
+        self.sos = sos.copy()
+        self._c = [tuple(float(v) for v in (r[0], r[1], r[2], r[4], r[5])) for r in sos]
+        self.reset()
 
     def reset(self) -> None:
-        self.z[:] = 0.0
+        self._z = [[0.0, 0.0] for _ in self._c]
+
+    @property
+    def state(self) -> np.ndarray:
+        return np.array(self._z)
 
     def step(self, x: float) -> float:
-        b, a, z = self.b, self.a, self.z
-        for s in range(b.shape[0]):
-            y = b[s, 0] * x + z[s, 0]
-            z[s, 0] = b[s, 1] * x - a[s, 0] * y + z[s, 1]
-            z[s, 1] = b[s, 2] * x - a[s, 1] * y
+        for (b0, b1, b2, a1, a2), z in zip(self._c, self._z):
+            y = b0 * x + z[0]
+            z[0] = b1 * x - a1 * y + z[1]
+            z[1] = b2 * x - a2 * y
             x = y
         return x
 
@@ -63,7 +73,8 @@ class ReferenceController:
 
     @property
     def preview(self) -> int:
-        return int(getattr(self.ff, "preview", 0)) if self.ff is not None else 0
+        """Future reference samples r[k+1..k+p] the feedforward needs."""
+        return int(self.ff.p) if self.ff is not None else 0
 
     def reset(self) -> None:
         self.feedback.reset()
@@ -74,10 +85,11 @@ class ReferenceController:
     def step(self, r_preview: np.ndarray, y: float) -> float:
         """r_preview[0] is r[k]; r_preview[1:] the future points the feedforward may use."""
         e = float(r_preview[0]) - y
-        u_rc = self.rc.step(e, frozen=self.saturated) if self.rc is not None else 0.0
+        # anti-windup: while v_3m saturates, the repetitive memory replays without learning
+        u_rc = self.rc.step(0.0 if self.saturated else e) if self.rc is not None else 0.0
         u = self.feedback.step(e + u_rc)
         if self.ff is not None:
-            u += self.ff.step(r_preview)
+            u += self.ff.step(r_preview[1:])
         self.saturated = abs(u) > self.u_limit_m
         return float(np.clip(u, -self.u_limit_m, self.u_limit_m))
 

@@ -1,0 +1,125 @@
+"""Closed-loop validation on the rig (paper Sec. IV): step responses and measured sensitivity.
+
+Table II: RMS difference between the normalised step response at each reference amplitude and
+the one at the smallest amplitude (0.1 mm), with a verdict of "unstable" when the loop diverges,
+hits an end stop or keeps oscillating.
+
+Figs. 5-6 / Table I column 2: the sensitivity S = e / r measured by swept sine on the reference at
+increasing amplitudes (0.15 mm up); the largest amplitude for which ||W_p S|| < 1 (condition 11)
+holds at every measured frequency.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .analyzer import fundamental
+from .closedloop import ReferenceController, SosFilter, run_loop
+from .rig import Rig
+from .rigparams import RigParams
+
+STEP_AMPLITUDES_MM = (0.1, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
+SENSITIVITY_AMPLITUDES_MM = (0.15, 0.25, 0.4, 0.5, 0.7, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
+
+
+@dataclass
+class StepResult:
+    amplitude_mm: float
+    normalised: np.ndarray     # y / A over the window (NaN-padded after a divergence)
+    unstable: bool
+    reason: str = ""
+
+
+def step_response(params: RigParams, sos, amplitude_mm: float, seed: int = 0,
+                  duration_s: float = 0.3, lead_s: float = 0.01) -> StepResult:
+    """Closed-loop step of the reference by amplitude_mm from rest at null."""
+    rig = Rig(params, seed)
+    n = int(round(duration_s / rig.dt))
+    n0 = int(round(lead_s / rig.dt))
+    amp = amplitude_mm * 1e-3
+    ref = np.r_[np.zeros(n0), np.full(n, amp)]
+    ctrl = ReferenceController(SosFilter(sos))
+    rec = run_loop(rig, ctrl, ref, divergence_m=max(5 * amp, 2e-3))
+    y = np.full(n, np.nan)
+    got = rec.position_m[n0:]
+    y[:got.size] = got / amp
+    if rec.unstable:
+        return StepResult(amplitude_mm, y, True, rec.reason)
+    # a sustained oscillation in the last third: the loop is not settling
+    tail = y[2 * n // 3:]
+    if np.ptp(tail) > 0.5:
+        return StepResult(amplitude_mm, y, True, f"still oscillating (peak-to-peak {np.ptp(tail):.2f} of the step)")
+    return StepResult(amplitude_mm, y, False)
+
+
+def step_table(params: RigParams, sos, amplitudes_mm=STEP_AMPLITUDES_MM, seed: int = 0,
+               window_s: float = 0.1) -> dict[float, float | None]:
+    """Table II row set for one controller: RMS difference to the smallest-amplitude response
+    over the first window_s after the step (None = unstable)."""
+    amps = sorted(amplitudes_mm)
+    results = [step_response(params, sos, a, seed) for a in amps]
+    base = results[0]
+    if base.unstable:
+        return {a: None for a in amps}
+    n = int(round(window_s / params.dt))
+    table: dict[float, float | None] = {}
+    for r in results[1:]:
+        table[r.amplitude_mm] = None if r.unstable else float(
+            np.sqrt(np.mean((r.normalised[:n] - base.normalised[:n]) ** 2)))
+    return table
+
+
+def sensitivity_sweep(params: RigParams, sos, amplitude_mm: float, freqs_hz: np.ndarray,
+                      seed: int = 0, settle_periods: float = 2.0, measure_periods: int = 2,
+                      min_s: float = 0.05) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Measured S(jw) = e / r at each frequency (reference sine of amplitude_mm); the rig keeps
+    running from one frequency to the next, as the analyzer's sweep does.  Returns (freqs, S,
+    unstable)."""
+    rig = Rig(params, seed)
+    ctrl = ReferenceController(SosFilter(sos))
+    dt = rig.dt
+    amp = amplitude_mm * 1e-3
+    out = np.full(freqs_hz.size, np.nan, complex)
+    f_exact = np.array(freqs_hz, float)
+    y = 0.0
+    for i, f0 in enumerate(freqs_hz):
+        periods = max(measure_periods, int(np.ceil(min_s * f0)))
+        n_meas = int(round(periods / (f0 * dt)))
+        f = periods / (n_meas * dt)
+        n_settle = int(np.ceil(max(settle_periods / f, min_s) / dt))
+        n = n_settle + n_meas
+        t = dt * np.arange(n)
+        r = amp * np.sin(2 * np.pi * f * t)
+        e = np.empty(n)
+        for k in range(n):
+            e[k] = r[k] - y
+            u = ctrl.step(r[k:k + 1], y)
+            y = rig.step(u).encoder_m
+            if not np.isfinite(y) or abs(y) > 0.02 or rig.stop_hits:
+                return f_exact, out, True
+        tm = t[n_settle:]
+        out[i] = fundamental(e[n_settle:], f, dt, tm) / fundamental(r[n_settle:], f, dt, tm)
+        f_exact[i] = f
+    return f_exact, out, False
+
+
+def max_allowable_amplitude(params: RigParams, sos, wp_mag: Callable[[np.ndarray], np.ndarray],
+                            amplitudes_mm=SENSITIVITY_AMPLITUDES_MM, freqs_hz: np.ndarray | None = None,
+                            seed: int = 0) -> tuple[float | None, dict]:
+    """Largest reference amplitude with max |W_p S| < 1 over the measured frequencies (and every
+    smaller amplitude passing too).  wp_mag maps frequency (Hz) to |W_p| there."""
+    freqs = np.geomspace(1.0, 500.0, 40) if freqs_hz is None else np.asarray(freqs_hz, float)
+    best = None
+    detail = {}
+    for a in sorted(amplitudes_mm):
+        f, s, unstable = sensitivity_sweep(params, sos, a, freqs, seed)
+        peak = float("inf") if unstable else float(np.max(np.abs(s) * wp_mag(f)))
+        detail[a] = {"peak_wp_s": peak, "unstable": unstable, "freqs_hz": f.tolist(),
+                     "s_mag": np.abs(s).tolist()}
+        if peak < 1.0:
+            best = a
+        else:
+            break
+    return best, detail

@@ -1,0 +1,145 @@
+"""Repetitive controller: eq. (17) FIR, M_cl formula, Q choice (18), convergence, eq. (21) zeros."""
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from generator import repetitive as rp
+
+# A simple stable closed loop: T_o = z^-1 (0.3 + 0.2 z^-1) / (1 - 0.5 z^-1), unit DC gain.
+B_CL, A_CL, D = [0.3, 0.2], [1.0, -0.5], 1
+
+
+def test_fir_matches_eq17_by_hand():
+    # M = z^1 (1 - 0.5 z^-1)(1 + 0.5 z) / 1.5^2 = (0.5 z^2 + 0.75 z - 0.5) / 2.25
+    des = rp.design([1.0, 0.5], [1.0, -0.5], d=1, n=20)
+    assert des.b_norm == pytest.approx(2.25)
+    assert des.m_lead == 2
+    assert np.allclose(des.m_taps, np.array([0.5, 0.75, -0.5]) / 2.25)
+    w = np.linspace(0, np.pi, 7)
+    z = np.exp(1j * w)
+    assert np.allclose(des.m(w), (0.5 * z ** 2 + 0.75 * z - 0.5) / 2.25)
+    # M T_o is real, = |B_cl|^2 / b in [0, 1]
+    mt = des.m(w) * des.t_o(w)
+    assert np.allclose(mt.imag, 0, atol=1e-12)
+    assert np.allclose(mt.real, np.abs(1 + 0.5 / z) ** 2 / 2.25)
+
+
+def test_design_validation():
+    with pytest.raises(ValueError, match="exceed the advance"):
+        rp.design(B_CL, A_CL, D, n=2)
+    with pytest.raises(ValueError, match="stable"):
+        rp.design(B_CL, [1.0, -1.2], D, n=50)
+    with pytest.raises(ValueError, match="symmetric"):
+        rp.design(B_CL, A_CL, D, n=50, q_taps=[0.2, 0.8])
+    with pytest.raises(ValueError, match="k_r"):
+        rp.design(B_CL, A_CL, D, n=50, k_r=2.0)
+
+
+def test_closed_loop_bound_is_the_worst_case():
+    rng = np.random.default_rng(0)
+    w = np.linspace(0.01, np.pi, 25)
+    des = rp.design(B_CL, A_CL, D, n=50)
+    t = des.t_o(w)
+    s = 1 - t
+    wr = 0.4 * (w / np.pi) * np.exp(1j * rng.uniform(0, 2 * np.pi, w.size))    # any phase: only |W| matters
+    bound = rp.closed_loop_bound(np.abs(wr), s, t)
+    delta = np.exp(1j * np.linspace(0, 2 * np.pi, 721))[:, None]             # |Delta| = 1 is worst
+    tt = t * (1 + delta * wr) / (1 + delta * wr * t)
+    worst = np.abs(tt / t - 1).max(axis=0)
+    assert np.allclose(worst, bound, rtol=1e-4)
+    assert np.isinf(rp.closed_loop_bound([2.0], [0.5], [0.9])[0])              # |W T_o| >= 1
+
+
+def test_choose_q_mildest():
+    w = np.linspace(0, np.pi, 513)
+    assert rp.choose_q(w, np.full(w.size, 0.9)).name == "Q=1"
+    mcl = 0.2 + 1.0 * (w / np.pi) ** 2                   # exceeds 1 near Nyquist
+    pick = rp.choose_q(w, mcl)
+    assert pick.name == "[0.05 0.9 0.05]"
+    assert np.all(np.abs(rp.q_response(pick.taps, w)) < 1 / mcl)
+    assert np.any(1.0 >= 1 / mcl)                           # Q = 1 really fails
+    pick = rp.choose_q(w, 0.2 + 3.0 * (w / np.pi) ** 2)
+    assert pick.name in ("[0.1 0.8 0.1]", "[0.25 0.5 0.25]")
+    des = rp.design(B_CL, A_CL, D, n=50, q_taps=pick.taps)
+    assert rp.robust_rc_level(w, des, 0.2 + 3.0 * (w / np.pi) ** 2) < 1     # (18) implies small gain
+    assert rp.robust_rc_level(w, rp.design(B_CL, A_CL, D, n=50), 0.2 + 3.0 * (w / np.pi) ** 2) > 1
+    with pytest.raises(ValueError, match="no Q candidate"):
+        rp.choose_q(w, np.full(w.size, 1.1))              # every Q has Q(0) = 1
+    with pytest.raises(ValueError, match="Nyquist"):
+        rp.choose_q(w[:100], mcl[:100])
+
+
+def simulate(des, dist, n_samples):
+    """e = S_o d - T_o u_rc with u_rc added to the error at the feedback input."""
+    ctrl = rp.RepetitiveController(des)
+    b = np.r_[np.zeros(des.d), des.b_cl]
+    a = des.a_cl
+    sd = lfilter(_s_num(b, a), a, dist[:n_samples])      # S_o = (A - z^-d B) / A
+    u = np.zeros(n_samples)
+    y = np.zeros(n_samples)                                  # T_o u_rc
+    e = np.zeros(n_samples)
+    for k in range(n_samples):
+        acc = sum(b[i] * u[k - i] for i in range(1, b.size) if k - i >= 0)   # b[0] = 0 since d >= 1
+        acc -= sum(a[j] * y[k - j] for j in range(1, a.size) if k - j >= 0)
+        y[k] = acc
+        e[k] = sd[k] - y[k]
+        u[k] = ctrl.step(e[k])
+    return e
+
+
+def _s_num(b, a):
+    m = max(a.size, b.size)
+    return np.r_[a, np.zeros(m - a.size)] - np.r_[b, np.zeros(m - b.size)]
+
+
+def periodic_disturbance(n, cycles, seed=3):
+    rng = np.random.default_rng(seed)
+    k = np.arange(n * cycles)
+    return sum(rng.normal() * np.sin(2 * np.pi * h * k / n + rng.uniform(0, 6.3)) for h in (1, 2, 3, 5, 8))
+
+
+def test_loop_converges_on_periodic_disturbance():
+    n, cycles = 50, 40
+    des = rp.design(B_CL, A_CL, D, n=n)
+    e = simulate(des, periodic_disturbance(n, cycles), n * cycles).reshape(cycles, n)
+    rms = np.sqrt((e ** 2).mean(axis=1))
+    assert rms[-1] < 2e-5 * rms[0]
+    assert np.all(np.diff(rms) < 0)                         # decays cycle after cycle
+    # the disturbance harmonics themselves are gone; what is left is the switch-on transient near
+    # Nyquist, where M T_o = |B_cl|^2 / b is small and learning is slow (|1 - M T_o| = 0.96 a cycle)
+    spec = np.abs(np.fft.rfft(e[-1])) / n
+    assert spec[[1, 2, 3, 5, 8]].max() < 1e-7 * rms[0]
+    # with a low-pass Q the harmonics are only attenuated: residual small but not zero
+    desq = rp.design(B_CL, A_CL, D, n=n, q_taps=(0.25, 0.5, 0.25))
+    eq = simulate(desq, periodic_disturbance(n, cycles), n * cycles).reshape(cycles, n)
+    rq = np.sqrt((eq ** 2).mean(axis=1))
+    assert 1e-6 * rq[0] < rq[-1] < 0.5 * rq[0]
+
+
+def test_s_nom_zero_at_harmonics_and_matches_simulation():
+    n = 50
+    des = rp.design(B_CL, A_CL, D, n=n)
+    harm = 2 * np.pi * np.arange(0, n // 2 + 1) / n
+    assert np.abs(rp.s_nom(harm, des)).max() < 1e-9
+    between = harm[:-1] + np.pi / n
+    assert np.abs(rp.s_nom(between, des)).min() > 0.05
+    # steady-state gain of the simulated loop at a between-harmonics frequency equals |S_nom|
+    w0 = 2 * np.pi * 3.5 / n
+    k = np.arange(n * 60)
+    e = simulate(des, np.cos(w0 * k), k.size)
+    tail = e[-4 * n:]
+    amp = np.sqrt(2 * np.mean(tail ** 2))
+    assert amp == pytest.approx(abs(rp.s_nom(np.array([w0]), des)[0]), rel=2e-2)
+
+
+def test_controller_state_and_buffer():
+    des = rp.design(B_CL, A_CL, D, n=10, q_taps=(0.1, 0.8, 0.1))
+    c = rp.RepetitiveController(des)
+    assert c.size >= des.n
+    out = c.run(np.r_[1.0, np.zeros(39)])                  # impulse response of K_rep
+    # K_rep impulse: nothing before N - lead, then M Q taps around N, repeating every N
+    assert np.allclose(out[: des.n - des.lead], 0)
+    g = np.convolve(des.m_taps, des.q_taps)
+    assert np.allclose(out[des.n - des.lead: des.n - des.lead + g.size], g)
+    c.reset()
+    assert np.allclose(c.run(np.zeros(20)), 0)
