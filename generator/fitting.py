@@ -177,42 +177,44 @@ M_FLOOR = 1e-4
 """M values below this are raised to it (log objective); W_r >= 1e-4 is never limiting."""
 
 
-def fit_wr(freqs_hz, m) -> WrFit:
+def fit_wr(freqs_hz, m, seed: int = 0) -> WrFit:
     """Tightest W_r of eq. (5) bounding M at every data point.
 
     Minimises sum_k log(|W_r(jw_k)|/M_k) (the integral of the log-gap over log-spaced points)
-    subject to log|W_r(jw_k)| >= log M_k, SLSQP from a grid of feasible starts; parametrised by
-    n0, zero and pole natural frequencies and dampings (logs), so W_r is always stable and
-    minimum phase.  Assumption: beyond the measured band the uncertainty stays at least at its
-    band-edge level, so 8 points up to 20x the top frequency carry M = M(last) in both objective
-    and constraint (this also keeps W_r's unobserved asymptote n0 sensible).  Finally n0 is
-    scaled so the bound holds exactly at every point."""
+    subject to |W_r(jw_k)| >= M_k.  For given zero/pole frequencies and dampings the smallest
+    feasible gain n0 is known in closed form (the largest M_k/|H(jw_k)|), so the problem reduces
+    exactly to four parameters, searched globally by seeded differential evolution (a local
+    method from a few starts can stall at its bounds).  Parametrised by logs of the natural
+    frequencies and dampings, W_r is always stable and minimum phase.  Assumption: beyond the
+    measured band the uncertainty stays at least at its band-edge level, so 8 points up to 20x
+    the top frequency carry M = M(last) in both objective and constraint (this also keeps W_r's
+    unobserved asymptote n0 sensible)."""
+    from scipy.optimize import differential_evolution
+
     w_data = 2 * np.pi * np.asarray(freqs_hz, float)
     m_data = np.maximum(np.asarray(m, float), M_FLOOR)
     if m_data.shape != w_data.shape or not np.all(np.isfinite(m_data)):
         raise ValueError("M must be finite and on the frequency grid")
     w_ext = w_data[-1] * np.logspace(0, np.log10(20), 9)[1:]
     w = np.r_[w_data, w_ext]
-    m = np.r_[m_data, np.full(w_ext.size, m_data[-1])]
-    logm = np.log(m)
-    best_x, best_f = None, np.inf
-    cons = {"type": "ineq", "fun": lambda x: _wr_logmag(x, w) - logm}
-    for wz_f in (0.3, 1.0, 3.0):
-        for wp_f in (1.0, 3.0, 10.0):
-            wz = 2 * np.pi * 30 * wz_f
-            wp = wz * wp_f
-            x0 = np.log([1.0, wz, 1.0, wp, 1.0])
-            x0[0] += np.max(logm - _wr_logmag(x0, w)) + 1e-6   # feasible start
-            sol = minimize(lambda x: np.sum(_wr_logmag(x, w) - logm), x0, method="SLSQP",
-                           constraints=[cons], options={"maxiter": 300, "ftol": 1e-10})
-            x = sol.x if np.all(np.isfinite(sol.x)) else x0
-            x = np.clip(x, _WR_LO, _WR_HI)
-            x[0] += max(0.0, np.max(logm - _wr_logmag(x, w))) * (1 + 1e-9) + 1e-12
-            f = np.sum(_wr_logmag(x, w) - logm)
-            if f < best_f:
-                best_x, best_f = x, f
-    num, den = _wr_coeffs(best_x)
+    logm = np.log(np.r_[m_data, np.full(w_ext.size, m_data[-1])])
+
+    def shape(y):  # log|H(jw)| of the unit-gain shape, y = log [wz, zz, wp, zp]
+        return _wr_logmag(np.r_[0.0, y], w)
+
+    def objective(y):
+        lh = shape(y)
+        return float(np.sum(lh + np.max(logm - lh) - logm))
+
+    w_lo, w_hi = np.log(w_data[0] / 10), np.log(w_data[-1] * 100)
+    bounds = [(w_lo, w_hi), (np.log(0.05), np.log(20.0)), (w_lo, w_hi), (np.log(0.05), np.log(20.0))]
+    sol = differential_evolution(objective, bounds, seed=seed, tol=1e-10, maxiter=400, popsize=20,
+                                 polish=True, updating="immediate")
+    y = np.clip(sol.x, [b[0] for b in bounds], [b[1] for b in bounds])
+    lh = shape(y)
+    x = np.r_[np.max(logm - lh) + 1e-9, y]  # log-gain margin: |W_r| >= M (1 + 1e-9)
+    num, den = _wr_coeffs(x)
     mag = np.abs(freq_response(num, den, w_data))
-    if np.any(mag < m_data * (1 - 1e-9)):
+    if np.any(mag < m_data):
         raise ArithmeticError("W_r fit does not bound M")
     return WrFit(num, den, 20 * np.log10(mag / m_data))

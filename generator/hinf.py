@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
-import scipy.linalg as la
 from scipy.signal import cont2discrete
 
 T_S = 0.5e-3
@@ -129,8 +128,9 @@ class Synthesis:
     elapsed_s: float = 0.0
 
 
-def _generalised_plant(G: Ss, W1: Ss, W3: Ss, W2: Ss | None):
-    g, w1, w3 = G.to_control(), W1.to_control(), W3.to_control()
+def _generalised_plant(G: Ss, W1: Ss, W3: Ss | None, W2: Ss | None):
+    g, w1 = G.to_control(), W1.to_control()
+    w3 = None if W3 is None else W3.to_control()
     w2 = None if W2 is None else W2.to_control()
     return control.augw(g, w1, w2, w3)
 
@@ -216,7 +216,7 @@ def hinfsyn_bounded(P, nmeas: int = 1, ncon: int = 1, timeout_s: float = 30.0):
     return Ss(A, B, C, D, None), gam
 
 
-def mixsyn_bounded(G: Ss, W1: Ss, W3: Ss, W2: Ss | None = None, *, timeout_s: float = 30.0,
+def mixsyn_bounded(G: Ss, W1: Ss, W3: Ss | None, W2: Ss | None = None, *, timeout_s: float = 30.0,
                    regularise: bool = True, w2_eps: float = 1e-3,
                    axis_shift: float = 1e-6) -> Synthesis:
     """min_K || [W1 S; W2 K S; W3 T] ||_inf with checks, explicit regularisation and a timeout.
@@ -234,6 +234,8 @@ def mixsyn_bounded(G: Ss, W1: Ss, W3: Ss, W2: Ss | None = None, *, timeout_s: fl
             G = G2
     P = _generalised_plant(G, W1, W3, W2)
     problems = check_well_posed(P)
+    if problems and not regularise:
+        reg["unregularised_problems"] = problems
     if problems and regularise:
         if any(p.startswith("D12") for p in problems) and W2 is None:
             W2 = Ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[w2_eps]]))
@@ -244,6 +246,8 @@ def mixsyn_bounded(G: Ss, W1: Ss, W3: Ss, W2: Ss | None = None, *, timeout_s: fl
             raise SynthesisError("ill-posed H-infinity problem after regularisation: "
                                  + "; ".join(problems))
     K, gam = hinfsyn_bounded(P, 1, 1, timeout_s)
+    if not np.isfinite(gam) or K.order and not np.all(np.isfinite(K.A)):
+        raise SynthesisError("H-infinity synthesis returned non-finite results")
     return Synthesis(K, gam, reg, time.perf_counter() - t0)
 
 
@@ -328,12 +332,51 @@ class LimitDesign:
     elapsed_s: float
 
 
+def mixed_norm(G: Ss, K: Ss, Wp: Ss, Wr: Ss, nu=None) -> float:
+    """Achieved value of (13) on the dense grid (checks what SLICOT claims)."""
+    nu = default_nu_grid() if nu is None else nu
+    x = 1j * nu
+    S, T = loop_responses(G, K, x)
+    return float(np.max(np.hypot(np.abs(Wp.freqresp(x) * S), np.abs(Wr.freqresp(x) * T))))
+
+
+K_WU = 0.03
+"""Control-effort weight W_u on K S in every synthesis (min || [W_p S; W_u K S; W_r T] ||).
+
+Not in the paper's eq. (13), and needed on this plant: near Nyquist |P_o| is about 1e-4, so
+|W_r T_o| does not restrain K and the unweighted optimum has |K| of 80-90 dB there; on the rig
+that gain turns the encoder's 3 um noise into a command that saturates at the DAC limit.
+W_u = 0.03 caps |K S| near 33 (30 dB) where it binds and costs nothing where |K S| ~ 1/|P_o| ~ 1.
+It also makes D12 full rank, so no other regularisation is needed.  The break-frequency limit is
+still judged by the paper's condition (8), which does not contain W_u."""
+
+RETRY_W2 = (0.5 * K_WU, 2 * K_WU)
+"""Control weights tried, in turn, when SB10AD returns a controller that misses its own gamma
+or does not stabilise (seen occasionally near the limit: the gamma iteration is ill-conditioned
+there)."""
+
+
 def _evaluate(Gw: Ss, Gz: Ss, Wr: Ss, b: float, timeout_s: float):
     Wp = perf_weight(b)
-    try:
-        syn = mixsyn_bounded(Gw, Wp, Wr, timeout_s=timeout_s)
-    except SynthesisError as exc:
-        return Attempt(b, False, np.inf, np.nan, np.nan, False, str(exc)), None
+    syn, note = None, ""
+    for w2 in (K_WU,) + RETRY_W2:
+        W2 = Ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[w2]]))
+        try:
+            cand = mixsyn_bounded(Gw, Wp, Wr, W2, timeout_s=timeout_s)
+        except SynthesisError as exc:
+            note = str(exc)
+            continue
+        achieved = mixed_norm(Gw, cand.K, Wp, Wr)
+        if achieved <= 1.01 * cand.gamma + 1e-9 and is_stable_z(Gz, w_to_z(cand.K))[0]:
+            cand = Synthesis(cand.K, cand.gamma,
+                             {**cand.regularisation, "control_weight_w2": w2,
+                              **({"retried_with_w2": w2} if w2 != K_WU else {})},
+                             cand.elapsed_s)
+            syn = cand
+            break
+        note = f"SLICOT controller missed its gamma ({achieved:.4g} > {cand.gamma:.4g}) or unstable"
+    if syn is None:
+        return Attempt(b, False, np.inf, np.nan, np.nan, False, note), None
     pk, om = rp_peak(Gw, syn.K, Wp, Wr)
     stable, _ = is_stable_z(Gz, w_to_z(syn.K))
     ok = bool(stable and pk < 1.0)
@@ -427,3 +470,18 @@ def design_limit(Gs: Ss, Wr_num, Wr_den, *, b_start: float = 0.1, rel_tol: float
         raise SynthesisError(f"kept controller fails its checks (stable {stable}, rp {pk:.4f})")
     return LimitDesign(b_lim, syn, K_kept, K_z, pk, om, syn.K.order, K_kept.order, how, radius,
                        tuple(attempts), time.perf_counter() - t0)
+
+
+def condition_11(Gz: Ss, Kz: Ss, break_rad_s: float, freqs_hz, deviation) -> tuple[float, float]:
+    """sup over the measured frequencies of |W_p S| (condition 11) for one measured response.
+
+    Approximation (documented): the sampled-data loop sees the ZOH equivalent of the measured
+    plant, taken as (1 + M_i(jw)) P_o,zoh(e^{jwT}) with the measured multiplicative deviation
+    1 + M_i = P_i / P_fit (both including the LVDT, so it cancels) and the exact ZOH of the
+    fitted model; aliasing of the deviation itself is neglected.  Returns (peak, freq_hz)."""
+    w = 2 * np.pi * np.asarray(freqs_hz, float)
+    z = np.exp(1j * w * Gz.dt)
+    L = np.asarray(deviation, complex) * Gz.freqresp(z) * Kz.freqresp(z)
+    v = np.abs(perf_weight(break_rad_s).freqresp(1j * nu_of_omega(w, Gz.dt)) / (1 + L))
+    k = int(np.argmax(v))
+    return float(v[k]), float(freqs_hz[k])

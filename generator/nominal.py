@@ -57,9 +57,23 @@ def _equal_weighted_points(c, w):
     A = a[0] - a[1:]
     B = b[0] - b[1:]
     G = g[0] - g[1:]
-    # Eliminate |q|^2: A2*E1 - A1*E2 is a line  -2Re(conj(L) q) + K = 0.
-    L = A[1] * B[0] - A[0] * B[1]
-    K = A[1] * G[0] - A[0] * G[1]
+    # A line -2Re(conj(L) q) + K = 0 from the equations: an equation itself when its |q|^2
+    # coefficient vanishes (equal weights), else A2*E1 - A1*E2 (eliminates |q|^2).
+    tiny = 1e-12 * max(a.max(), 1e-300)
+    flat = np.abs(A) <= tiny
+    if flat.all():
+        # Two lines: Re(conj(B_k) q) = G_k/2, a 2x2 real linear system.
+        M2 = np.array([[B[0].real, B[0].imag], [B[1].real, B[1].imag]])
+        if abs(np.linalg.det(M2)) <= 1e-14 * max(np.abs(M2).max() ** 2, 1e-300):
+            return []
+        x, y = np.linalg.solve(M2, G / 2)
+        return [complex(x, y)]
+    if flat.any():
+        j = int(np.flatnonzero(flat)[0])
+        L, K = B[j], G[j]
+    else:
+        L = A[1] * B[0] - A[0] * B[1]
+        K = A[1] * G[0] - A[0] * G[1]
     if abs(L) == 0:
         return []
     # Line: Re(conj(L) q) = K/2.  Parametrise q = q0 + t * i L/|L|.

@@ -2,8 +2,9 @@
 
 Inputs are what the suite holds: K_fb(z) and the nominal ZOH plant P_o(z) (descending powers of
 z), and the uncertainty weight W_r(s).  The repetitive controller is designed on the nominal closed
-loop T_o = P_o K_fb / (1 + P_o K_fb); Q is the mildest zero-phase low-pass with
-|Q| < 1 / M_cl (condition 18), M_cl the closed-loop bound that W_r implies.
+loop T_o = P_o K_fb / (1 + P_o K_fb) in the general form of eq. (17) (acceptable zeros of B_cl
+cancelled, see repetitive.design(split=True)); Q is the mildest zero-phase low-pass that keeps the
+repetitive loop robustly stable against the closed-loop bound M_cl that W_r and M(w) imply.
 """
 from __future__ import annotations
 
@@ -55,6 +56,7 @@ class PluginDesign:
             "rc": {"n": self.rc.n, "d": self.rc.d, "k_r": self.rc.k_r,
                    "q_taps": self.rc.q_taps.tolist(), "q_name": self.q_name, "q_margin": self.q_margin,
                    "m_taps": self.rc.m_taps.tolist(), "m_lead": self.rc.m_lead,
+                   "b_plus": self.rc.b_plus.tolist(), "b_norm": self.rc.b_norm,
                    "b_cl": self.rc.b_cl.tolist(), "a_cl": self.rc.a_cl.tolist(),
                    "m_cl_peak": self.m_cl_peak},
             "ff": {"d": self.ff.d, "num": self.ff.num.tolist(), "preview": self.ff.preview,
@@ -63,8 +65,30 @@ class PluginDesign:
         }
 
 
+def open_loop_bound(omega, wr_num, wr_den, dt: float, m_freqs_hz=None, m_values=None) -> np.ndarray:
+    """|M(theta)| on the discrete grid (rad/sample) for the closed-loop bound of condition (18).
+
+    Inside the measured band: the range's uncertainty M(w) itself (eq. 18 asks for M_cl "from the
+    open-loop bound M(w)"), interpolated in log frequency at the physical frequency theta / T.
+    Beyond it (500 Hz to Nyquist, no data): the design's weight W_r, mapped directly s -> w as in
+    the design (Sec. III), i.e. |W_r(j nu)| at nu = (2/T) tan(theta / 2); there the suite's
+    certificate |W_r T_o| < 1 keeps M_cl finite.  W_r is a second-order envelope and overstates M
+    by 2-3x between 100 and 500 Hz, which would forbid learning the cam's upper harmonics for no
+    measured reason.
+    """
+    nu = 2.0 / dt * np.tan(np.minimum(omega, np.pi * (1 - 1e-9)) / 2.0)
+    bound = np.abs(np.polyval(wr_num, 1j * nu) / np.polyval(wr_den, 1j * nu))
+    if m_freqs_hz is not None and m_values is not None:
+        f = np.asarray(m_freqs_hz, float)
+        w_hz = omega / (2 * np.pi * dt)
+        inside = w_hz <= f[-1]
+        bound[inside] = np.interp(np.log(np.maximum(w_hz[inside], f[0])), np.log(f),
+                                  np.asarray(m_values, float))
+    return bound
+
+
 def design_plugins(p_num, p_den, k_num, k_den, wr_num, wr_den, dt: float, n_per_rev: int,
-                   k_r: float = 1.0) -> PluginDesign:
+                   k_r: float = 1.0, m_freqs_hz=None, m_values=None) -> PluginDesign:
     """Repetitive and feedforward plug-ins for one feedback design."""
     t_num, t_den = closed_loop(p_num, p_den, k_num, k_den)
     if np.any(np.abs(np.roots(t_den)) >= 1.0):
@@ -73,12 +97,36 @@ def design_plugins(p_num, p_den, k_num, k_den, wr_num, wr_den, dt: float, n_per_
     omega = np.linspace(0.0, np.pi, N_GRID)
     t_o = freq_response_z(t_num, t_den, omega)
     s_o = 1.0 - t_o
-    w_r = np.abs(np.polyval(wr_num, 1j * omega / dt) / np.polyval(wr_den, 1j * omega / dt))
+    w_r = open_loop_bound(omega, wr_num, wr_den, dt, m_freqs_hz, m_values)
     m_cl = repetitive.closed_loop_bound(w_r, s_o, t_o)
-    q = repetitive.choose_q(omega, m_cl)
-    rc = repetitive.design(b_cl, a_cl, d, n_per_rev, q_taps=q.taps, k_r=k_r)
+    rc, q_name, level = _choose_q(b_cl, a_cl, d, n_per_rev, k_r, omega, m_cl, dt)
     ff = zpetc.from_discrete_tf(p_num, p_den)
-    return PluginDesign(rc, q.name, q.margin, ff, float(np.max(m_cl[np.isfinite(m_cl)])))
+    return PluginDesign(rc, q_name, 1.0 - level, ff, float(np.max(m_cl[np.isfinite(m_cl)])))
+
+
+def _choose_q(b_cl, a_cl, d, n, k_r, omega, m_cl, dt):
+    """Mildest zero-phase Q for which the repetitive loop is robustly stable.
+
+    The criterion is max |Q| (|1 - M T_o| + |M T_o| M_cl) < 1 (repetitive.robust_rc_level): the
+    small-gain condition of which the paper's (18), Q < 1 / M_cl, is the special case M T_o = 1.
+    It matters where B_cl rolls off: there M T_o is small and the memory loop cannot be destabilised
+    by the feedback loop's uncertainty, so learning may go on above the frequency where M_cl > 1.
+    """
+    best = None
+    for name, taps in repetitive.Q_CANDIDATES:
+        des = repetitive.design(b_cl, a_cl, d, n, q_taps=taps, k_r=k_r, split=True)
+        level = repetitive.robust_rc_level(omega, des, m_cl)
+        if level < 1.0:
+            return des, name, level
+        if best is None or level < best[1]:
+            best = (name, level, des)
+    w = np.asarray(omega, float)
+    mt = best[2].m(w) * best[2].t_o(w)
+    lv = np.abs(best[2].q(w)) * (np.abs(1 - mt) + np.abs(mt) * np.asarray(m_cl, float))
+    f_hz = w[int(np.argmax(lv))] / (2 * np.pi * dt)
+    raise ValueError(f"no zero-phase Q makes the repetitive loop robustly stable (best {best[0]}: "
+                     f"level {best[1]:.3g} at {f_hz:.0f} Hz, needs < 1); the feedback design leaves "
+                     "too little margin")
 
 
 def s_nom_response(design: PluginDesign, p_num, p_den, k_num, k_den, omega, use_rc=True, use_ff=True):

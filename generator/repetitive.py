@@ -17,9 +17,10 @@ input, giving S = S_o (1 - Q z^-N) / (1 + Q (M T_o - 1) z^-N) (eq. 21 with K_ff 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.special import binom
 
 # Zero-phase low-pass candidates, mildest first: symmetric taps [q_-h .. q_0 .. q_h].
 Q_CANDIDATES = (
@@ -30,6 +31,7 @@ Q_CANDIDATES = (
     ("binomial-5", (1 / 16, 4 / 16, 6 / 16, 4 / 16, 1 / 16)),
     ("binomial-7", tuple(np.array([1, 6, 15, 20, 15, 6, 1]) / 64)),
     ("binomial-9", tuple(np.array([1, 8, 28, 56, 70, 56, 28, 8, 1]) / 256)),
+    *((f"binomial-{k}", tuple(binom(k - 1, np.arange(k)) / 2.0 ** (k - 1))) for k in (11, 13, 15, 17)),
 )
 
 
@@ -112,8 +114,9 @@ class RepetitiveDesign:
     q_taps: np.ndarray
     k_r: float
     m_taps: np.ndarray
-    m_lead: int            # M(z^-1) = sum_i m_taps[i] z^-(i - m_lead); m_lead = d + deg B_cl
-    b_norm: float          # b = (sum |b_i|)^2
+    m_lead: int            # M(z^-1) = sum_i m_taps[i] z^-(i - m_lead) / B_plus(z^-1); m_lead = d + deg B_minus
+    b_norm: float          # b: (sum |b_i|)^2 (paper) or max |B_minus|^2 (split design)
+    b_plus: np.ndarray = field(default_factory=lambda: np.array([1.0]))  # cancelled zeros, monic, z^-1
 
     @property
     def q_half(self) -> int:
@@ -128,14 +131,24 @@ class RepetitiveDesign:
         return poly_response(np.r_[np.zeros(self.d), self.b_cl], omega) / poly_response(self.a_cl, omega)
 
     def m(self, omega) -> np.ndarray:
-        return poly_response(self.m_taps, omega, self.m_lead)
+        return poly_response(self.m_taps, omega, self.m_lead) / poly_response(self.b_plus, omega)
 
     def q(self, omega) -> np.ndarray:
         return q_response(self.q_taps, omega)
 
 
-def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0) -> RepetitiveDesign:
-    """Repetitive controller for T_o = z^-d B_cl / A_cl, N samples a period."""
+def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0,
+           split: bool = False, max_radius: float = 0.95, min_dist_minus1: float = 0.5) -> RepetitiveDesign:
+    """Repetitive controller for T_o = z^-d B_cl / A_cl, N samples a period.
+
+    split=False is the paper's choice: B_cl^- = B_cl, B_cl^+ = 1, b = (sum |b_i|)^2, M an FIR.
+    split=True is the general form of eq. (17): the acceptable zeros of B_cl (inside max_radius and
+    farther than min_dist_minus1 from -1, the ZPETC criterion) go to B_cl^+ and are cancelled, and
+    b = max_w |B_cl^-|^2 (Tomizuka's prototype bound), so M T_o = |B^-|^2 / b peaks at exactly 1.
+    It matters when B_cl carries slow or lightly damped zeros (a controller that cancels plant
+    poles puts them there): then |B_cl|^2 / (sum |b_i|)^2 is tiny where the cam's harmonics are
+    and the FIR form would hardly learn.
+    """
     b = np.atleast_1d(np.asarray(b_cl, float))
     a = np.atleast_1d(np.asarray(a_cl, float))
     q = np.atleast_1d(np.asarray(q_taps, float))
@@ -155,12 +168,22 @@ def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0) -> Repet
         raise ValueError(f"repetitive gain k_r must be in (0, 2), got {k_r}")
     if np.any(np.abs(np.roots(a)) >= 1) if a.size > 1 else False:
         raise ValueError("T_o must be stable: A_cl has roots on or outside the unit circle")
-    bn = float(np.sum(np.abs(b)) ** 2)
-    # A_cl(z^-1) B_cl(z): B_cl(z) = sum b_i z^{+i}; with reversed taps it is a z^-1 polynomial led by m.
-    taps = k_r * np.convolve(b[::-1], a) / bn
+    b_plus = np.array([1.0])
+    b_minus = b
+    if split:
+        from .zpetc import split_zeros
+        b_a, b_u = split_zeros(b, max_radius, min_dist_minus1)
+        b_plus = b_a / b_a[0]                       # monic: the gain stays with B^-
+        b_minus = b_u * b_a[0]
+        grid = np.linspace(0.0, np.pi, 4097)
+        bn = float(np.max(np.abs(poly_response(b_minus, grid))) ** 2)
+    else:
+        bn = float(np.sum(np.abs(b)) ** 2)
+    # A_cl(z^-1) B^-(z): B^-(z) = sum b_i z^{+i}; with reversed taps it is a z^-1 polynomial led by m.
+    taps = k_r * np.convolve(b_minus[::-1], a) / bn
     d, n = int(d), int(n)
-    lead = d + b.size - 1
-    design_ = RepetitiveDesign(n, d, b, a, q, float(k_r), taps, lead, bn)
+    lead = d + b_minus.size - 1
+    design_ = RepetitiveDesign(n, d, b, a, q, float(k_r), taps, lead, bn, b_plus)
     if n <= design_.lead:
         raise ValueError(f"period N={n} must exceed the advance d + m + q = {design_.lead}")
     return design_
@@ -188,6 +211,8 @@ class RepetitiveController:
         u_rc[k] = sum_j g_j s[k - N - j]                 (g = M * Q, j = -L..J)
     so v = Q z^-N (v + e) and u_rc = M v.  Every index is <= k - N + L < k, so nothing at time k
     is needed: step(e[k]) first computes u_rc[k] and v[k] from memory, then stores s[k].
+    With a split design (B^+ != 1), u_rc then runs through 1/B^+(z^-1), a stable recursion on the
+    past outputs (B^+ monic, its zeros inside the unit circle by construction).
     State: one circular buffer of N + J samples (J = non-negative tail of M Q; s older than k - N),
     zero at reset (the controller starts with no learned correction).
     """
@@ -208,6 +233,7 @@ class RepetitiveController:
     def reset(self) -> None:
         self._buf = np.zeros(self.size)
         self._k = 0                                    # sample counter (write position = k % size)
+        self._u_hist = [0.0] * (self.des.b_plus.size - 1)   # u_rc[k-1], u_rc[k-2], ... for 1/B^+
 
     def _taps_dot(self, taps, lead) -> float:
         # s[k - N - j] for j = i - lead  ->  buffer index (k - N - i + lead) % size
@@ -216,6 +242,10 @@ class RepetitiveController:
 
     def step(self, e: float) -> float:
         u = self._taps_dot(self._g, self._g_lead)
+        if self._u_hist:                               # u_rc = (g * s) / B^+(z^-1), B^+ monic
+            bp = self.des.b_plus
+            u -= sum(float(bp[i + 1]) * self._u_hist[i] for i in range(len(self._u_hist)))
+            self._u_hist = [u] + self._u_hist[:-1]
         v = self._taps_dot(self._q, self._q_lead)
         self._buf[self._k % self.size] = v + float(e)
         self._k += 1

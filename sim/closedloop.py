@@ -118,11 +118,10 @@ def run_loop(rig: Rig, controller: ReferenceController, reference_m: np.ndarray,
     u = np.zeros(n)
     enc = 0.0
     for k in range(n):
+        y[k] = enc                        # the reading at sample k, the one the controller uses
         u[k] = controller.step(ref[k:k + p + 1], enc)
-        out = rig.step(u[k])
-        enc = out.encoder_m
-        y[k] = enc
-        if not np.isfinite(enc) or abs(enc - ref[k]) > divergence_m or rig.stop_hits:
+        enc = rig.step(u[k]).encoder_m    # reading at sample k + 1
+        if not np.isfinite(enc) or abs(enc - ref[min(k + 1, ref.size - 1)]) > divergence_m or rig.stop_hits:
             why = "end stop hit" if rig.stop_hits else f"|error| > {divergence_m * 1e3:g} mm"
             return LoopRecord(ref[:k + 1], y[:k + 1], u[:k + 1], True, f"diverged at t = {k * rig.dt:.3f} s ({why})")
     # a loop that keeps growing without crossing the bound is also unstable

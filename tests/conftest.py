@@ -18,3 +18,20 @@ def default_frf_csv(default_frf, tmp_path_factory):
     path = tmp_path_factory.mktemp("frf") / "frf.csv"
     write_csv(default_frf, path)
     return path
+
+
+@pytest.fixture(scope="session")
+def default_suite(default_frf):
+    """The suite A-F designed from the default rig's FRF (the one slow fixture, ~30 s)."""
+    from generator.suite import build_suite
+
+    return build_suite(default_frf, log=lambda m: None)
+
+
+@pytest.fixture(scope="session")
+def default_suite_file(default_suite, tmp_path_factory):
+    from generator.suite import write_suite
+
+    path = tmp_path_factory.mktemp("suite") / "suite.json"
+    write_suite(default_suite, path)
+    return path

@@ -31,7 +31,12 @@ def test_phase_at_100hz_falls_with_amplitude(default_frf):
     assert np.all(np.diff(at100) < 0)
 
 
-def test_larger_amplitudes_have_larger_peaks(default_frf):
-    peaks = 20 * np.log10(np.abs(default_frf.response)).max(axis=1)
-    assert peaks[-1] > peaks[0] + 0.5
-    assert np.all(np.diff(peaks) > -0.05)
+def test_larger_amplitudes_roll_off_sooner(default_frf):
+    """The valve's pilot stage saturates sooner at larger drive: above the bandwidth the
+    magnitude falls and the phase drops faster the larger the amplitude."""
+    f = default_frf.freqs_hz
+    mag = 20 * np.log10(np.abs(default_frf.response))
+    ph = np.unwrap(np.angle(default_frf.response), axis=1)
+    at200 = [np.interp(np.log(200.0), np.log(f), row) for row in mag]
+    ph150 = [np.interp(np.log(150.0), np.log(f), row) for row in ph]
+    assert np.all(np.diff(at200) < 0) and np.all(np.diff(ph150) < 0)

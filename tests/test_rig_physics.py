@@ -74,11 +74,11 @@ def test_metering_flow_follows_the_square_root_law(quiet):
 
 
 def test_rated_flow_matches_the_catalogue_class(quiet):
-    """38 L/min at 7 MPa valve drop (3.5 MPa per edge) at the 0.4 mm rated stroke, +-10 %."""
+    """57 L/min (15 gpm class) at 7 MPa valve drop (3.5 MPa per edge) at the 0.4 mm rated stroke, +-10 %."""
     ps = 7e6 + quiet.values["hydraulics_p_tank"]
     # symmetric load-free flow: each chamber sits at half of the valve drop
     q1, q2 = _flows(quiet, 0.4e-3, ps - 3.5e6, quiet.values["hydraulics_p_tank"] + 3.5e6, ps)
-    assert q1 * 60e3 == pytest.approx(38.0, rel=0.10)
+    assert q1 * 60e3 == pytest.approx(57.0, rel=0.10)
     assert q2 == pytest.approx(-q1, rel=0.05)
 
 

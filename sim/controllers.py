@@ -1,0 +1,57 @@
+"""Build the Python reference controller of one suite entry: K_fb plus the chosen plug-ins."""
+from __future__ import annotations
+
+import numpy as np
+
+from generator import plugins as plugin_design
+from generator.repetitive import RepetitiveController, RepetitiveDesign
+from generator.zpetc import ZpetcDesign, ZpetcFeedforward
+
+from .closedloop import ReferenceController, SosFilter
+
+PLUGIN_NAMES = ("fb", "rc", "ff")
+
+
+def parse_plugins(text: str) -> tuple[str, ...]:
+    from .errors import InputError
+
+    names = tuple(t.strip() for t in text.split(",") if t.strip())
+    bad = [n for n in names if n not in PLUGIN_NAMES]
+    if bad or "fb" not in names:
+        raise InputError(f"--plugins: expected a list from {','.join(PLUGIN_NAMES)} including fb, found {text!r}")
+    return names
+
+
+def plugin_designs(entry: dict, n_per_rev: int):
+    """The entry's stored plug-ins when they were made for this N, else designed afresh (fast)."""
+    stored = entry.get("plugins")
+    if stored and stored["rc"]["n"] == n_per_rev:
+        return _rc_from_json(stored["rc"]), _ff_from_json(stored["ff"])
+    pz = entry["nominal_plant"]["discrete"]
+    k = entry["kfb_z"]
+    unc = entry["uncertainty"]
+    d = plugin_design.design_plugins(pz["num"], pz["den"], k["num"], k["den"], entry["wr"]["num"],
+                                     entry["wr"]["den"], k["dt"], n_per_rev,
+                                     m_freqs_hz=unc["freqs_hz"], m_values=unc["m_fit"])
+    return d.rc, d.ff
+
+
+def _rc_from_json(j: dict) -> RepetitiveDesign:
+    return RepetitiveDesign(int(j["n"]), int(j["d"]), np.array(j["b_cl"]), np.array(j["a_cl"]),
+                            np.array(j["q_taps"]), float(j["k_r"]), np.array(j["m_taps"]),
+                            int(j["m_lead"]), float(j["b_norm"]), np.array(j["b_plus"]))
+
+
+def _ff_from_json(j: dict) -> ZpetcDesign:
+    return ZpetcDesign(int(j["d"]), np.array(j["a"]), np.array(j["b"]), np.array(j["b_a"]),
+                       np.array(j["b_u"]), np.array(j["num"]), int(j["preview"]))
+
+
+def reference_controller(entry: dict, plugins=("fb", "rc", "ff"), n_per_rev: int = 200,
+                         u_limit_m: float = 0.02) -> ReferenceController:
+    rc_des, ff_des = plugin_designs(entry, n_per_rev) if len(plugins) > 1 else (None, None)
+    return ReferenceController(
+        SosFilter(entry["kfb_sos"]),
+        rc=RepetitiveController(rc_des) if "rc" in plugins else None,
+        ff=ZpetcFeedforward(ff_des) if "ff" in plugins else None,
+        u_limit_m=u_limit_m)

@@ -1,0 +1,70 @@
+import numpy as np
+import pytest
+
+from generator import fitting
+from generator.fitting import (LVDT_DEN, fit_nominal, fit_wr, freq_response, lvdt_response,
+                               sections_to_den)
+
+FREQS_HZ = np.logspace(0, np.log10(500), 64)
+W = 2 * np.pi * FREQS_HZ
+
+
+def _known_system():
+    wn = 2 * np.pi * np.array([70.0, 130.0, 300.0, 900.0])
+    zeta = np.array([0.7, 0.6, 0.12, 0.5])
+    return wn, zeta, sections_to_den(wn, zeta)
+
+
+def test_fit_recovers_known_eighth_order_system():
+    wn, zeta, den = _known_system()
+    h = freq_response([1.0], den, W)
+    fit = fit_nominal(FREQS_HZ, h, np.zeros(W.size), seed=1)
+    assert fit.rel_error.max() < 1e-3
+    assert np.allclose(np.sort(fit.wn_rad_s), np.sort(wn), rtol=1e-3)
+    assert np.all(np.roots(fit.den).real < 0)                  # stable
+    assert np.polyval(fit.num, 0) / np.polyval(fit.den, 0) == pytest.approx(1.0)  # DC gain 1
+    assert len(fit.den) == 9                                    # 8th order
+
+
+def test_laser_model_undoes_lvdt():
+    _, _, den = _known_system()
+    fit = fit_nominal(FREQS_HZ, freq_response([1.0], den, W), seed=1)
+    laser = freq_response(fit.laser_num, fit.laser_den, W)
+    lvdt = freq_response(fit.num, fit.den, W)
+    assert np.allclose(laser * lvdt_response(W), lvdt, rtol=1e-9)
+    assert np.allclose(np.sort_complex(np.roots(fit.laser_num)), np.sort_complex(np.roots(LVDT_DEN)))
+
+
+def test_fit_is_stable_on_noisy_data():
+    rng = np.random.default_rng(3)
+    _, _, den = _known_system()
+    h = freq_response([1.0], den, W) * (1 + 0.05 * (rng.normal(size=W.size) + 1j * rng.normal(size=W.size)))
+    fit = fit_nominal(FREQS_HZ, h, np.full(W.size, 0.05), seed=0)
+    assert np.all(np.roots(fit.den).real < 0)
+    assert np.all(fit.zeta >= fitting.ZETA_MIN * (1 - 1e-9))
+    assert np.median(fit.rel_error) < 0.1
+
+
+def test_wr_bounds_m_everywhere_and_is_tight():
+    # a bumpy uncertainty rising from 2 % to 80 %
+    m = 0.02 + 0.8 * (FREQS_HZ / 500) ** 1.5 + 0.1 * np.exp(-((np.log(FREQS_HZ / 80)) / 0.15) ** 2)
+    wr = fit_wr(FREQS_HZ, m)
+    mag = np.abs(freq_response(wr.num, wr.den, W))
+    assert np.all(mag >= m * (1 - 1e-12))
+    assert np.median(20 * np.log10(mag / m)) < 3.0             # tight: median gap under 3 dB
+    assert np.all(np.roots(wr.den).real < 0) and np.all(np.roots(wr.num).real < 0)
+    assert len(wr.num) == 3 and len(wr.den) == 3 and wr.den[0] == 1.0
+
+
+def test_wr_bounds_a_spike():
+    m = np.full(FREQS_HZ.size, 0.05)
+    m[40] = 0.6
+    wr = fit_wr(FREQS_HZ, m)
+    assert np.all(np.abs(freq_response(wr.num, wr.den, W)) >= m * (1 - 1e-12))
+
+
+def test_bad_input_fails_loudly():
+    with pytest.raises(ValueError):
+        fit_nominal(FREQS_HZ[:5], np.ones(5))
+    with pytest.raises(ValueError):
+        fit_wr(FREQS_HZ, np.full(FREQS_HZ.size, np.nan))

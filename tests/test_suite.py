@@ -1,0 +1,103 @@
+import argparse
+import json
+
+import numpy as np
+import pytest
+from scipy.signal import sosfreqz
+
+from sim.errors import InputError
+
+from generator import design_cli, suite
+from generator.design_cli import register
+
+pytestmark = pytest.mark.filterwarnings("ignore::FutureWarning")
+
+
+@pytest.fixture(scope="module")
+def doc(default_suite):
+    return default_suite
+
+
+def test_full_design_meets_its_conditions(doc):
+    c = doc["controllers"]
+    assert list(c) == list("ABCDEF")
+    for name, r in c.items():
+        assert 0 < r["rp_peak"] < 1, name
+        assert r["stable"] and r["closed_loop_spectral_radius"] < 1
+        assert r["order_kept"] <= r["order_full"]
+        assert all(x["met"] for x in r["condition_11"] if x["in_range"]), name
+        assert len(r["range_amplitudes_mm"]) == "ABCDEF".index(name) + 1
+        # W_r bounds the recomputed uncertainty at every measured frequency
+        f = np.array(r["uncertainty"]["freqs_hz"])
+        s = 2j * np.pi * f
+        wr = np.polyval(r["wr"]["num"], s) / np.polyval(r["wr"]["den"], s)
+        assert np.all(np.abs(wr) >= np.array(r["uncertainty"]["m_fit"]) * (1 - 1e-9))
+    # the trade-off of Table I: the widest range allows a lower break frequency than the narrowest
+    assert c["F"]["break_frequency_rad_s"] < c["A"]["break_frequency_rad_s"]
+
+
+def test_sos_and_polynomial_forms_agree(doc):
+    for r in doc["controllers"].values():
+        kz = r["kfb_z"]
+        assert kz["dt"] == 0.0005
+        wgrid = np.linspace(0.01, 3.1, 200)
+        _, h_sos = sosfreqz(np.array(r["kfb_sos"]), worN=wgrid)
+        z = np.exp(1j * wgrid)
+        h_tf = np.polyval(kz["num"], z) / np.polyval(kz["den"], z)
+        assert np.allclose(h_sos, h_tf, rtol=1e-5)
+
+
+def test_write_load_round_trip_and_tamper_detection(doc, tmp_path):
+    path = tmp_path / "suite.json"
+    written = suite.write_suite(doc, path)
+    loaded = suite.load_suite(path)
+    assert loaded["content_hash"] == written["content_hash"] == suite.content_hash(loaded)
+    text = path.read_text()
+    assert json.loads(text) == loaded and text == json.dumps(loaded, sort_keys=True, indent=1) + "\n"
+    bad = json.loads(text)
+    bad["controllers"]["A"]["rp_peak"] = 0.5
+    path.write_text(json.dumps(bad))
+    with pytest.raises(InputError, match="content_hash"):
+        suite.load_suite(path)
+    bad["schema"] = "hydracam-suite/0"
+    path.write_text(json.dumps(bad))
+    with pytest.raises(InputError, match="schema"):
+        suite.load_suite(path)
+    nan = json.loads(text)
+    nan["controllers"]["A"]["kfb_z"]["num"][0] = float("nan")
+    nan.pop("content_hash")
+    path.write_text(json.dumps({**nan, "content_hash": "x"}))
+    with pytest.raises(InputError):
+        suite.load_suite(path)
+    with pytest.raises(InputError):
+        suite.load_suite(tmp_path / "missing.json")
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="hydracam")
+    register(p.add_subparsers(dest="command"))
+    return p
+
+
+def test_cli_writes_suite_table_and_plots(doc, default_frf_csv, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(suite, "build_suite", lambda frf, **kw: doc)   # reuse the one design
+    out, plots = tmp_path / "s.json", tmp_path / "plots"
+    args = _parser().parse_args(["design", "--frf", str(default_frf_csv), "--out", str(out), "--plots", str(plots)])
+    assert args.func(args) == 0
+    text = capsys.readouterr().out
+    assert "rp_peak" in text and all(f"\n{n} " in text for n in "ABCDEF")
+    suite.load_suite(out)
+    assert {p.name for p in plots.glob("*.png")} == {"fig2_frf.png", "fig3_models.png",
+                                                    "fig4_uncertainty.png", "sensitivity.png"}
+
+
+def test_cli_bad_input_is_input_error(tmp_path):
+    p = _parser()
+    with pytest.raises(InputError):
+        a = p.parse_args(["design", "--frf", str(tmp_path / "none.csv")])
+        a.func(a)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("amplitude_mm,frequency_hz,real,imag\n0.5,1,1,0\n0.5,2,1,0\n1,1,1,0\n1,2,1,0\n")
+    with pytest.raises(InputError):
+        a = p.parse_args(["design", "--frf", str(bad)])
+        a.func(a)
