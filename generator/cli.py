@@ -13,6 +13,12 @@ import sys
 STAGES = (
     "sim.measure:register",
     "generator.design_cli:register",
+    "sim.validate_cli:register",
+    "sim.track_cli:register",
+    "generator.firmware_cli:register",
+    "sim.emulate_cli:register",
+    "supervisor.cli:register",
+    "generator.demo:register",
     "generator.bench:register",
 )
 
@@ -38,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from sim.errors import InputError
+    from sim.errors import InputError, NumericalError
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -50,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"hydracam {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except NumericalError as exc:
+        print(f"hydracam {args.command}: failed: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"hydracam {args.command}: interrupted", file=sys.stderr)
         return 130

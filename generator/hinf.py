@@ -17,12 +17,13 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 from scipy.signal import cont2discrete
+from sim.errors import NumericalError
 
 T_S = 0.5e-3
 K_WP = 3200.0
 
 
-class SynthesisError(RuntimeError):
+class SynthesisError(NumericalError):
     """The H-infinity problem is ill-posed, failed in SLICOT, or exceeded its time budget."""
 
 

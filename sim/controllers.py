@@ -55,3 +55,43 @@ def reference_controller(entry: dict, plugins=("fb", "rc", "ff"), n_per_rev: int
         rc=RepetitiveController(rc_des) if "rc" in plugins else None,
         ff=ZpetcFeedforward(ff_des) if "ff" in plugins else None,
         u_limit_m=u_limit_m)
+
+
+class BaselineController:
+    """The paper's first experiment (Tsao and Tomizuka): a repetitive controller alone, designed
+    on the stabilised open-loop plant of range A (the analog loop is the only feedback).
+
+    v_3m = r + u_rc with u_rc = K_rep e, K_rep of eq. (17) with T_o = P_o,A; its Q is chosen by
+    the same robust-stability rule as the plug-ins, with the open-loop uncertainty M_A itself as
+    the bound (the 'closed loop' is the plant)."""
+
+    def __init__(self, entry_a: dict, n_per_rev: int = 200, u_limit_m: float = 0.02):
+        pz = entry_a["nominal_plant"]["discrete"]
+        unc = entry_a["uncertainty"]
+        dt = entry_a["kfb_z"]["dt"]
+        d, b, a = plugin_design._desc_to_asc(pz["num"], pz["den"])
+        omega = np.linspace(0.0, np.pi, plugin_design.N_GRID)
+        m = plugin_design.open_loop_bound(omega, entry_a["wr"]["num"], entry_a["wr"]["den"], dt,
+                                          unc["freqs_hz"], unc["m_fit"])
+        des, self.q_name, _ = plugin_design._choose_q(b, a, d, n_per_rev, 1.0, omega, m, dt)
+        self.rc = RepetitiveController(des)
+        self.u_limit_m = u_limit_m
+        self.preview = 0
+        self.saturated = False
+
+    def reset(self) -> None:
+        self.rc.reset()
+        self.saturated = False
+
+    def step(self, r_preview: np.ndarray, y: float) -> float:
+        r = float(r_preview[0])
+        u = r + self.rc.step(0.0 if self.saturated else r - y)
+        self.saturated = abs(u) > self.u_limit_m
+        return float(np.clip(u, -self.u_limit_m, self.u_limit_m))
+
+
+def baseline_controller(suite: dict, n_per_rev: int = 200) -> BaselineController:
+    if "A" not in suite["controllers"]:
+        from .errors import InputError
+        raise InputError("the pure repetitive baseline needs controller A in the suite")
+    return BaselineController(suite["controllers"]["A"], n_per_rev)

@@ -16,12 +16,13 @@ from functools import lru_cache
 from pathlib import Path
 
 import cffi
+from .errors import NumericalError
 
 CSRC = Path(__file__).with_name("csrc")
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror"]
 
 
-class NativeBuildError(RuntimeError):
+class NativeBuildError(NumericalError):
     """The C compiler is missing or rejected the rig sources."""
 
 

@@ -42,3 +42,40 @@ def track(rig: Rig, controller: ReferenceController, reference_cycle_m: np.ndarr
         return TrackingResult({}, rec.reference_m.size // n, rec, n)
     return TrackingResult(tracking_metrics(rec.error_m[-n_cycles * n:], n, n_cycles),
                           settle_cycles + n_cycles, rec, n)
+
+
+@dataclass(frozen=True)
+class TrackingCase:
+    """One Table III run: everything that determines its numbers (same case, same numbers)."""
+
+    controller: str
+    scale: float
+    plugins: tuple = ("fb", "rc", "ff")
+    seed: int = 0
+    rpm: float = 600.0
+    settle_cycles: int = 40
+
+    def label(self) -> str:
+        return f"{self.controller} x{self.scale:g} {'+'.join(self.plugins)}"
+
+
+def run_case(suite: dict, case: TrackingCase, rig_params=None, cam_profile_m=None) -> dict:
+    """Track the cam with one suite entry on a fresh rig (Python reference loop).
+
+    Returns {"metrics": Table III dict or {}, "unstable": bool, "reason": str}.  The controller
+    "RC0" is the paper's pure repetitive baseline (see baseline_controller)."""
+    from generator.cam import CamReference
+
+    from .controllers import baseline_controller, reference_controller
+
+    ref = CamReference(cam_profile_m, rpm=case.rpm, scale=case.scale)
+    if case.controller == BASELINE:
+        ctrl = baseline_controller(suite, ref.n)
+    else:
+        ctrl = reference_controller(suite["controllers"][case.controller], case.plugins, ref.n)
+    res = track(Rig(rig_params, seed=case.seed), ctrl, ref.samples, settle_cycles=case.settle_cycles)
+    return {"metrics": res.metrics, "unstable": res.unstable, "reason": res.record.reason,
+            "error_m": res.last_cycles_error_m() if not res.unstable else None}
+
+
+BASELINE = "RC0"

@@ -1,0 +1,421 @@
+"""The one telemetry/command protocol between the board and the supervisor.
+
+Defined once here; the C encoder/decoder is rendered from these tables (firmware_templates/
+hc_proto.*.j2) and the supervisor decodes with `FrameDecoder` below, so the two cannot drift.
+
+Wire format (OpenCyphal-serial style COBS framing, MAVLink-style integrity):
+
+    0x00 | COBS( header | payload | crc16_le ) | 0x00
+    header  = version u8 | msg_id u8 | seq u8 | payload_len u8
+    crc16   = CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) over header + payload, then over the
+              message's CRC_EXTRA byte (a hash of its field layout): a board and a supervisor
+              built from different layouts fail the CRC instead of misreading fields.
+
+All multi-byte fields are little-endian; f32 is IEEE-754 binary32.  `seq` counts frames per
+direction (board frames: telemetry, ACK and PONG share one counter) and wraps at 256; telemetry
+also carries a u32 sample index so gaps are measurable beyond the wrap.  Commands carry their own
+host-chosen `seq`; the board ACKs with (command id, seq, result, reason) and de-duplicates a
+retried command (same id and seq as the last one) by re-sending the stored ACK without re-applying.
+"""
+from __future__ import annotations
+
+import binascii
+import hashlib
+import math
+import struct
+from dataclasses import dataclass, field
+
+VERSION = 1
+HEADER_LEN = 4
+CRC_LEN = 2
+MAX_PAYLOAD = 255
+MAX_FRAME = 2 + HEADER_LEN + MAX_PAYLOAD + CRC_LEN + (HEADER_LEN + MAX_PAYLOAD + CRC_LEN) // 254 + 1
+
+_FMT = {"u8": "B", "u16": "H", "u32": "I", "i32": "i", "f32": "f"}
+_CTYPE = {"u8": "uint8_t", "u16": "uint16_t", "u32": "uint32_t", "i32": "int32_t", "f32": "float"}
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    type: str                       # u8 u16 u32 i32 f32
+    unit: str = ""
+    doc: str = ""
+    lo: float | None = None         # commands: accepted range (inclusive); None = any
+    hi: float | str | None = None   # a str names a firmware constant (checked by the board only)
+
+    @property
+    def size(self) -> int:
+        return struct.calcsize("<" + _FMT[self.type])
+
+    @property
+    def ctype(self) -> str:
+        return _CTYPE[self.type]
+
+
+@dataclass(frozen=True)
+class Message:
+    id: int
+    name: str
+    sender: str                     # "board" or "host"
+    doc: str
+    fields: tuple = ()
+    record: tuple = ()              # repeated group (telemetry samples), count in field "count"
+    max_records: int = 0
+
+    @property
+    def fmt(self) -> str:
+        return "<" + "".join(_FMT[f.type] for f in self.fields)
+
+    @property
+    def record_fmt(self) -> str:
+        return "<" + "".join(_FMT[f.type] for f in self.record)
+
+    @property
+    def fixed_len(self) -> int:
+        return struct.calcsize(self.fmt)
+
+    @property
+    def record_len(self) -> int:
+        return struct.calcsize(self.record_fmt) if self.record else 0
+
+    @property
+    def offsets(self) -> list[int]:
+        out, o = [], 0
+        for f in self.fields:
+            out.append(o)
+            o += f.size
+        return out
+
+    @property
+    def record_offsets(self) -> list[int]:
+        out, o = [], 0
+        for f in self.record:
+            out.append(o)
+            o += f.size
+        return out
+
+    def layout(self) -> str:
+        rec = ",".join(f"{f.name}:{f.type}" for f in self.record)
+        return f"{self.id}:{self.name}(" + ",".join(f"{f.name}:{f.type}" for f in self.fields) + f")[{rec}]"
+
+    @property
+    def crc_extra(self) -> int:
+        return hashlib.sha256(self.layout().encode()).digest()[0]
+
+
+# --- codes ------------------------------------------------------------------------------------
+RESULT = {"ACCEPTED": 0, "REJECTED": 1}
+REASON = {"NONE": 0, "BAD_LENGTH": 1, "OUT_OF_RANGE": 2, "BAD_VERSION": 3, "QUEUE_FULL": 4,
+          "NOT_A_COMMAND": 5}
+PLUGIN_BITS = {"RC": 1, "FF": 2}
+STATUS_BITS = {"SATURATED": 1, "STOPPING": 2, "HOLDING": 4, "REBASING": 8, "RC_FADING": 16,
+               "SWITCHING": 32, "FF_FADING": 64}
+FAULT_BITS = {"ENCODER_JUMP": 1, "TRACKING": 2, "NONFINITE": 4, "OVERRUN": 8}
+STATE = {"TRACKING": 0, "STOPPING": 1, "HOLDING": 2}
+
+# --- messages ---------------------------------------------------------------------------------
+_SAMPLE = (
+    Field("ref_m", "f32", "m", "reference r[k]"),
+    Field("pos_counts", "i32", "counts", "laser encoder reading"),
+    Field("err_m", "f32", "m", "tracking error r - y"),
+    Field("v3m_m", "f32", "m", "command to the analog loop, after saturation"),
+    Field("u_rc_m", "f32", "m", "repetitive plug-in output (added to e)"),
+    Field("u_ff_m", "f32", "m", "feedforward plug-in output (added to v_3m)"),
+    Field("controller", "u8", "", "active controller index (0 = first generated)"),
+    Field("plugins", "u8", "", "enabled plug-ins, PLUGIN_BITS"),
+    Field("status", "u8", "", "STATUS_BITS (saturated = limit flag)"),
+    Field("faults", "u8", "", "FAULT_BITS latched"),
+)
+
+MESSAGES = (
+    Message(0x01, "telemetry", "board", "a batch of consecutive (decimated) samples",
+            fields=(Field("first_index", "u32", "samples", "sample index of the first record"),
+                    Field("count", "u8", "", "records in this frame"),
+                    Field("decimation", "u8", "", "ticks between records"),
+                    Field("reserved", "u16"),
+                    Field("cam_scale", "f32", "", "cam scale at the first record"),
+                    Field("master_speed_rps", "f32", "rev/s", "master speed at the first record")),
+            record=_SAMPLE, max_records=8),
+    Message(0x02, "ack", "board", "answer to every command",
+            fields=(Field("cmd_id", "u8"), Field("cmd_seq", "u8"), Field("result", "u8", "", "RESULT"),
+                    Field("reason", "u8", "", "REASON"))),
+    Message(0x03, "pong", "board", "answer to ping: identity and state",
+            fields=(Field("token", "u32", "", "echo of the ping token"),
+                    Field("layout_hash", "u32", "", "protocol LAYOUT_HASH of the board"),
+                    Field("suite_hash", "u32", "", "first 32 bits of the suite hash"),
+                    Field("sample_index", "u32", "samples"),
+                    Field("n_controllers", "u8"), Field("controller", "u8"),
+                    Field("state", "u8", "", "STATE"), Field("faults", "u8", "", "FAULT_BITS"))),
+    Message(0x10, "set_controller", "host", "switch the feedback controller (bumpless)",
+            fields=(Field("index", "u8", "", "0 .. n_controllers-1", lo=0, hi="n_controllers - 1"),)),
+    Message(0x11, "set_plugins", "host", "enable plug-ins (bumpless fade)",
+            fields=(Field("flags", "u8", "", "PLUGIN_BITS", lo=0, hi=3),)),
+    Message(0x12, "set_cam_scale", "host", "cam scale target (rate-limited)",
+            fields=(Field("scale", "f32", "", "0 .. 1", lo=0.0, hi=1.0),)),
+    Message(0x13, "stop", "host", "ramp to the safe hold and stay there"),
+    Message(0x14, "clear_fault", "host", "clear latched fault bits (does not resume)",
+            fields=(Field("mask", "u8", "", "FAULT_BITS to clear", lo=0, hi=255),)),
+    Message(0x15, "ping", "host", "heartbeat; answered by pong",
+            fields=(Field("token", "u32"),)),
+    Message(0x16, "set_decimation", "host", "telemetry: one record every `factor` ticks",
+            fields=(Field("factor", "u8", "ticks", "1 .. 200", lo=1, hi=200),)),
+)
+BY_ID = {m.id: m for m in MESSAGES}
+BY_NAME = {m.name: m for m in MESSAGES}
+LAYOUT_HASH = int.from_bytes(hashlib.sha256(
+    (f"v{VERSION};" + ";".join(m.layout() for m in MESSAGES)).encode()).digest()[:4], "little")
+
+
+# --- framing ----------------------------------------------------------------------------------
+def crc16(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE (check value 0x29B1 for b'123456789')."""
+    return binascii.crc_hqx(data, crc)
+
+
+def cobs_encode(data: bytes) -> bytes:
+    out = bytearray()
+    for block in data.split(b"\x00"):
+        while len(block) >= 254:
+            out += b"\xff" + block[:254]
+            block = block[254:]
+        out += bytes([len(block) + 1]) + block
+    # a block of exactly 254 bytes followed by end-of-data still needs its phantom zero removed
+    return bytes(out)
+
+
+def cobs_decode(data: bytes) -> bytes | None:
+    """None if the stuffing is inconsistent (a code runs past the end: truncation)."""
+    out = bytearray()
+    i, n = 0, len(data)
+    while i < n:
+        code = data[i]
+        if code == 0 or i + code > n:
+            return None
+        out += data[i + 1:i + code]
+        i += code
+        if code != 0xFF and i < n:
+            out.append(0)
+    return bytes(out)
+
+
+def encode_frame(msg_id: int, seq: int, payload: bytes, version: int = VERSION,
+                 crc_extra: int | None = None) -> bytes:
+    """Raw frame; crc_extra defaults to the message's own (tests pass others to forge frames)."""
+    if len(payload) > MAX_PAYLOAD:
+        raise ValueError(f"payload of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
+    if crc_extra is None:
+        crc_extra = BY_ID[msg_id].crc_extra if msg_id in BY_ID else 0
+    body = bytes([version & 0xFF, msg_id & 0xFF, seq & 0xFF, len(payload)]) + payload
+    crc = crc16(bytes([crc_extra]), crc16(body))
+    return b"\x00" + cobs_encode(body + struct.pack("<H", crc)) + b"\x00"
+
+
+def _check_range(msg: Message, values: dict) -> None:
+    for f in msg.fields:
+        v = values[f.name]
+        if f.type == "f32" and not math.isfinite(v):
+            raise ValueError(f"{msg.name}.{f.name} must be finite, got {v}")
+
+
+def pack_payload(msg: Message, values: dict, records: list[dict] | None = None) -> bytes:
+    missing = [f.name for f in msg.fields if f.name not in values and f.name != "count"]
+    if missing:
+        raise ValueError(f"{msg.name}: missing fields {missing}")
+    vals = dict(values)
+    if msg.record:
+        records = list(records or [])
+        if len(records) > msg.max_records:
+            raise ValueError(f"{msg.name}: at most {msg.max_records} records, got {len(records)}")
+        vals["count"] = len(records)
+    _check_range(msg, vals)
+    out = struct.pack(msg.fmt, *(vals[f.name] for f in msg.fields))
+    for r in records or []:
+        out += struct.pack(msg.record_fmt, *(r[f.name] for f in msg.record))
+    return out
+
+
+def encode(name: str, seq: int, records: list[dict] | None = None, **values) -> bytes:
+    msg = BY_NAME[name]
+    return encode_frame(msg.id, seq, pack_payload(msg, values, records))
+
+
+def encode_set_controller(seq: int, index: int) -> bytes:
+    return encode("set_controller", seq, index=index)
+
+
+def encode_set_plugins(seq: int, rc: bool, ff: bool) -> bytes:
+    return encode("set_plugins", seq, flags=(PLUGIN_BITS["RC"] if rc else 0) | (PLUGIN_BITS["FF"] if ff else 0))
+
+
+def encode_set_cam_scale(seq: int, scale: float) -> bytes:
+    return encode("set_cam_scale", seq, scale=scale)
+
+
+def encode_stop(seq: int) -> bytes:
+    return encode("stop", seq)
+
+
+def encode_clear_fault(seq: int, mask: int = 0xFF) -> bytes:
+    return encode("clear_fault", seq, mask=mask)
+
+
+def encode_ping(seq: int, token: int) -> bytes:
+    return encode("ping", seq, token=token)
+
+
+def encode_set_decimation(seq: int, factor: int) -> bytes:
+    return encode("set_decimation", seq, factor=factor)
+
+
+def encode_telemetry(seq: int, first_index: int, records: list[dict], decimation: int = 1,
+                     cam_scale: float = 1.0, master_speed_rps: float = 10.0) -> bytes:
+    return encode("telemetry", seq, records=records, first_index=first_index, decimation=decimation,
+                  reserved=0, cam_scale=cam_scale, master_speed_rps=master_speed_rps)
+
+
+# --- streaming decoder ------------------------------------------------------------------------
+@dataclass
+class Frame:
+    msg: Message
+    seq: int
+    values: dict
+    records: list = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return self.msg.name
+
+
+@dataclass
+class DecoderStats:
+    frames: int = 0
+    crc_errors: int = 0
+    truncated: int = 0
+    length_errors: int = 0      # header length disagrees with the message layout
+    version_errors: int = 0
+    unknown_id: int = 0
+    oversize: int = 0           # ran past MAX_FRAME with no delimiter
+    seq_gaps: int = 0           # frames missing according to seq
+    duplicates: int = 0         # identical frame repeated (dropped)
+    garbage_bytes: int = 0
+
+
+class FrameDecoder:
+    """Feed it bytes as they arrive; it returns the intact frames in order.
+
+    Resynchronises on every 0x00: a corrupted, truncated or garbage run costs only itself.  An
+    identical repeat of the last frame (same seq and bytes) is dropped as a duplicate.  `sender`
+    ("board" for the supervisor, "host" for a board emulator, None for both): intact frames of the
+    other sender are counted as unknown_id and dropped.
+    """
+
+    def __init__(self, sender: str | None = "board"):
+        self.sender = sender
+        self.stats = DecoderStats()
+        self._buf = bytearray()
+        self._discarding = False
+        self._last_seq: int | None = None
+        self._last_body: bytes | None = None
+
+    def feed(self, data: bytes) -> list[Frame]:
+        out: list[Frame] = []
+        parts = bytes(data).split(b"\x00")
+        for i, part in enumerate(parts):
+            last = i == len(parts) - 1
+            if not self._discarding:
+                self._buf += part
+                if len(self._buf) > MAX_FRAME:
+                    self.stats.oversize += 1
+                    self.stats.garbage_bytes += len(self._buf)
+                    self._buf.clear()
+                    self._discarding = True
+            else:
+                self.stats.garbage_bytes += len(part)
+            if last:
+                break
+            # a delimiter: close the current frame
+            if self._buf and not self._discarding:
+                frame = self._decode(bytes(self._buf))
+                if frame is not None:
+                    out.append(frame)
+            self._buf.clear()
+            self._discarding = False
+        return out
+
+    def _reject(self, counter: str, n: int) -> None:
+        setattr(self.stats, counter, getattr(self.stats, counter) + 1)
+        self.stats.garbage_bytes += n
+
+    def _decode(self, raw: bytes) -> Frame | None:
+        body = cobs_decode(raw)
+        if body is None or len(body) < HEADER_LEN + CRC_LEN:
+            self._reject("truncated", len(raw))
+            return None
+        version, msg_id, seq, plen = body[0], body[1], body[2], body[3]
+        if len(body) < HEADER_LEN + plen + CRC_LEN:
+            self._reject("truncated", len(raw))
+            return None
+        if len(body) > HEADER_LEN + plen + CRC_LEN:
+            self._reject("length_errors", len(raw))
+            return None
+        msg = BY_ID.get(msg_id)
+        extra = msg.crc_extra if msg is not None else 0
+        (crc_rx,) = struct.unpack_from("<H", body, HEADER_LEN + plen)
+        if crc16(bytes([extra]), crc16(body[:HEADER_LEN + plen])) != crc_rx:
+            self._reject("crc_errors", len(raw))
+            return None
+        if msg is None or (self.sender is not None and msg.sender != self.sender):
+            self._reject("unknown_id", len(raw))
+            return None
+        if version != VERSION:
+            self._reject("version_errors", len(raw))
+            return None
+        payload = body[HEADER_LEN:HEADER_LEN + plen]
+        try:
+            values, records = unpack_payload(msg, payload)
+        except ValueError:
+            self._reject("length_errors", len(raw))
+            return None
+        if self._last_seq is not None and seq == self._last_seq and body == self._last_body:
+            self.stats.duplicates += 1
+            return None
+        if self._last_seq is not None:
+            self.stats.seq_gaps += (seq - self._last_seq - 1) % 256
+        self._last_seq, self._last_body = seq, body
+        self.stats.frames += 1
+        return Frame(msg, seq, values, records)
+
+
+def unpack_payload(msg: Message, payload: bytes) -> tuple[dict, list[dict]]:
+    if len(payload) < msg.fixed_len:
+        raise ValueError(f"{msg.name}: payload {len(payload)} < {msg.fixed_len} bytes")
+    values = dict(zip((f.name for f in msg.fields), struct.unpack_from(msg.fmt, payload)))
+    records = []
+    if msg.record:
+        n = values["count"]
+        if n > msg.max_records or len(payload) != msg.fixed_len + n * msg.record_len:
+            raise ValueError(f"{msg.name}: {n} records do not fit {len(payload)} bytes")
+        names = [f.name for f in msg.record]
+        for j in range(n):
+            rec = struct.unpack_from(msg.record_fmt, payload, msg.fixed_len + j * msg.record_len)
+            records.append(dict(zip(names, rec)))
+    elif len(payload) != msg.fixed_len:
+        raise ValueError(f"{msg.name}: payload {len(payload)} != {msg.fixed_len} bytes")
+    return values, records
+
+
+def c_model() -> dict:
+    """What the C template needs: messages with offsets, C types, ranges and codes."""
+    def fields(fs, offs):
+        return [{"name": f.name, "type": f.type, "ctype": f.ctype, "size": f.size, "offset": o,
+                 "unit": f.unit, "doc": f.doc, "lo": f.lo, "hi": f.hi} for f, o in zip(fs, offs)]
+    return {
+        "version": VERSION, "layout_hash": LAYOUT_HASH, "header_len": HEADER_LEN,
+        "messages": [{"id": m.id, "name": m.name, "sender": m.sender, "doc": m.doc,
+                      "crc_extra": m.crc_extra, "fixed_len": m.fixed_len, "record_len": m.record_len,
+                      "max_records": m.max_records, "fields": fields(m.fields, m.offsets),
+                      "record": fields(m.record, m.record_offsets)} for m in MESSAGES],
+        "result": RESULT, "reason": REASON, "plugin_bits": PLUGIN_BITS, "status_bits": STATUS_BITS,
+        "fault_bits": FAULT_BITS, "state": STATE,
+    }

@@ -1,0 +1,204 @@
+"""The host build against the Python reference, the float32 build against its derived bound, and
+the C side of the protocol (commands, ACKs, rejections, telemetry)."""
+import math
+import struct
+
+import numpy as np
+import pytest
+
+import fw_fixtures as fx
+from generator import firmware as fw
+from generator import protocol as pr
+
+pytestmark = pytest.mark.skipif(fw.shutil.which("gcc") is None, reason="gcc not installed: cannot build the host firmware")
+
+N_TICKS = 3000          # 15 revolutions at 600 r/min
+
+
+@pytest.fixture(scope="module")
+def suite():
+    return fx.make_suite()
+
+
+@pytest.fixture(scope="module")
+def names():
+    return [c["name"] for c in fx.make_model()["controllers"]]
+
+
+def _python_run(suite_ctrl, n=N_TICKS):
+    """Python reference closed around the nominal plant; also the repetitive memory's peak."""
+    ctrl = fx.reference_controller(None, suite_ctrl)
+    plant, cam = fx.LinearPlant(), fx.CamPreview(fx.cam_table())
+    mas = fx.master_counts(n)
+    enc, v = np.zeros(n, np.int64), np.zeros(n)
+    mem_max = 0.0
+    for k in range(n):
+        enc[k] = plant.counts()
+        v[k] = ctrl.step(cam(int(mas[k]), ctrl.preview), enc[k] * fx.M_PER_COUNT)
+        plant.step(v[k])
+        if k % 25 == 0:
+            mem_max = max(mem_max, float(np.max(np.abs(ctrl.rc._buf))))
+    return enc, mas, v, mem_max
+
+
+def _firmware(target, index):
+    lib = fx.host_library(target)
+    h = fw.HostFirmware(lib, real="double" if target == "host" else "float")
+    h.command(pr.encode_set_controller(1, index))          # before the first tick: plain select
+    h.read_tx()                                            # its ACK
+    return h
+
+
+@pytest.mark.parametrize("name", ["A", "C", "F"])
+def test_host_build_reproduces_python_reference(suite, names, name):
+    enc, mas, v, _ = _python_run(suite["controllers"][name])
+    out = _firmware("host", names.index(name)).run(enc, mas)
+    rel = np.max(np.abs(out["v3m"] - v)) / np.max(np.abs(v))
+    assert rel < 1e-9, f"controller {name}: host build differs from the reference by {rel:.3g} (relative)"
+    assert np.max(np.abs(v)) > 5e-3                           # a real full-scale cam run
+
+
+@pytest.mark.parametrize("name", ["A", "F"])
+def test_float32_build_within_derived_bound(suite, names, name):
+    enc, mas, v, mem_max = _python_run(suite["controllers"][name])
+    out64 = _firmware("host", names.index(name)).run(enc, mas)
+    out32 = _firmware("generic-f32", names.index(name)).run(enc, mas)
+    err = np.max(np.abs(out32["v3m"] - out64["v3m"]))
+    bound = fx.float32_bound(suite["controllers"][name], out64, mem_max, N_TICKS)
+    assert err <= bound["total"], f"float32 error {err:.3g} m exceeds the derived bound {bound['total']:.3g} m"
+    # and the CMSIS-DSP acceptance level for float32 blocks: relative error <= 2e-4, SNR >= 94 dB
+    assert err / np.max(np.abs(v)) < 2e-4
+    snr = 10 * np.log10(np.sum(out64["v3m"] ** 2) / np.sum((out32["v3m"] - out64["v3m"]) ** 2))
+    assert snr > 94
+
+
+# --- protocol, C side ----------------------------------------------------------------------------
+def _acks(frames):
+    return [f.values for f in frames if f.name == "ack"]
+
+
+def test_commands_are_acked_and_applied(names):
+    h = _firmware("host", 0)
+    dec = pr.FrameDecoder()
+    h.step()
+    h.command(pr.encode_set_controller(7, len(names) - 1) + pr.encode_set_cam_scale(8, 0.5)
+              + pr.encode_set_decimation(9, 4) + pr.encode_ping(10, 0xBEEF))
+    frames = dec.feed(h.read_tx())
+    acks = _acks(frames)
+    assert [(a["cmd_seq"], a["result"], a["reason"]) for a in acks] == [(7, 0, 0), (8, 0, 0), (9, 0, 0), (10, 0, 0)]
+    (pong,) = [f.values for f in frames if f.name == "pong"]
+    assert pong["token"] == 0xBEEF and pong["layout_hash"] == pr.LAYOUT_HASH
+    assert pong["n_controllers"] == len(names)
+    h.step()
+    assert h.status & pr.STATUS_BITS["SWITCHING"] and h.controller == 0      # incoming warms up first
+    for _ in range(100):
+        h.step()
+    assert h.cam_scale == pytest.approx(1.0 - 101 * 0.5 * 0.0005, abs=1e-9)    # slews at 0.5 / s
+    for _ in range(fw.DEFAULT_CONFIG["switch_warmup_ticks"] - 100):
+        h.step()
+    assert h.controller == len(names) - 1
+
+
+@pytest.mark.parametrize("frame, reason", [
+    (pr.encode_frame(0x10, 3, b"\x63"), "OUT_OF_RANGE"),                        # controller 99
+    (pr.encode_frame(0x10, 3, b"\x01\x00"), "BAD_LENGTH"),
+    (pr.encode_frame(0x12, 3, struct.pack("<f", math.nan)), "OUT_OF_RANGE"),   # NaN cam scale
+    (pr.encode_frame(0x12, 3, struct.pack("<f", 1.5)), "OUT_OF_RANGE"),
+    (pr.encode_frame(0x11, 3, b"\x04"), "OUT_OF_RANGE"),                        # unknown plug-in bit
+    (pr.encode_frame(0x16, 3, b"\x00"), "OUT_OF_RANGE"),                        # decimation 0
+    (pr.encode_frame(0x01, 3, b""), "NOT_A_COMMAND"),                           # a board message
+    (pr.encode_frame(0x13, 3, b"", version=2), "BAD_VERSION"),
+])
+def test_malformed_command_is_rejected_with_reason_and_changes_nothing(frame, reason):
+    h = _firmware("host", 0)
+    h.step()
+    before = h.signals()
+    h.command(frame)
+    (ack,) = _acks(pr.FrameDecoder().feed(h.read_tx()))
+    assert ack["result"] == pr.RESULT["REJECTED"] and ack["reason"] == pr.REASON[reason]
+    assert ack["cmd_seq"] == 3
+    h.step()
+    after = h.signals()
+    for k in ("controller", "plugins", "state", "cam_scale", "faults"):
+        assert after[k] == before[k]
+
+
+def test_corrupt_command_is_dropped_and_retry_applied_once():
+    h = _firmware("host", 0)
+    h.step()
+    good = pr.encode_stop(5)
+    bad = bytearray(good)
+    bad[3] ^= 0x01
+    h.command(bytes(bad) + b"\x17\x00garbage\x00")
+    assert _acks(pr.FrameDecoder().feed(h.read_tx())) == []
+    st = h.link_stats()
+    assert st["rx_crc_errors"] == 1 and st["rx_bad_frames"] == 2     # "\x17" and "garbage"
+    h.command(good + good)                                       # a retry with the same seq
+    acks = _acks(pr.FrameDecoder().feed(h.read_tx()))
+    assert len(acks) == 2 and all(a["result"] == 0 for a in acks)
+    assert h.link_stats()["rx_duplicates"] == 1
+
+
+def test_telemetry_carries_every_sample():
+    h = _firmware("host", 0)
+    plant = fx.LinearPlant()
+    mas = fx.master_counts(100)
+    sig = []
+    for k in range(100):
+        h.set_inputs(plant.counts(), int(mas[k]))
+        plant.step(h.step())
+        sig.append(h.signals())
+    frames = pr.FrameDecoder().feed(h.read_tx(flush=True))
+    recs = [(f.values["first_index"] + j, r) for f in frames if f.name == "telemetry" for j, r in enumerate(f.records)]
+    assert [i for i, _ in recs] == list(range(100))
+    assert all(f.values["count"] == 8 for f in frames[:-1])
+    for i, r in recs:
+        assert r["ref_m"] == np.float32(sig[i]["r_m"])
+        assert r["v3m_m"] == np.float32(sig[i]["v3m_m"])
+        assert r["u_rc_m"] == np.float32(sig[i]["u_rc_m"])
+        assert r["pos_counts"] == round(sig[i]["y_m"] / fx.M_PER_COUNT)
+        assert r["plugins"] == 3 and r["controller"] == 0
+    assert frames[0].values["master_speed_rps"] == pytest.approx(0.0)        # first tick: no advance yet
+    assert frames[1].values["master_speed_rps"] == pytest.approx(10.0)       # 600 r/min
+
+
+def test_stop_holds_then_ramps_to_safe_position():
+    h = _firmware("host", 0)
+    n_track = 200 * 3 + 95                                        # stop on the lobe's flank
+    rec = fx.c_closed_loop(h, n_track + 3000, {n_track: pr.encode_stop(1)}, mismatch=False)
+    r, y, v = rec["r"], rec["y"], rec["v"]
+    assert abs(r[n_track] - y[n_track]) <= 0.005 * 0.0005 + 1e-15   # holds where the tool is, then ramps
+    slope = np.diff(r[n_track + 1:n_track + 200]) / 0.0005
+    assert np.all(np.abs(slope) <= 0.005 * (1 + 1e-9))           # slow ramp, 5 mm/s
+    assert rec["state"][-1] == pr.STATE["HOLDING"] and r[-1] == 0.0
+    assert np.max(np.abs(np.diff(v[n_track - 5:n_track + 50]))) <= np.max(np.abs(np.diff(v[:n_track])))
+    assert abs(y[-1]) < 5e-5
+
+
+def test_encoder_jump_faults_and_stops():
+    h = _firmware("host", 0)
+    for k in range(10):
+        h.set_inputs(0, 64 * k)
+        h.step()
+    h.set_inputs(100000, 64 * 10)
+    h.step()
+    h.step()
+    assert h.faults & pr.FAULT_BITS["ENCODER_JUMP"]
+    assert h.state in (pr.STATE["STOPPING"], pr.STATE["HOLDING"])
+    h.command(pr.encode_clear_fault(2))
+    h.step()
+    assert h.faults == 0 and h.state != pr.STATE["TRACKING"]      # clearing does not resume
+
+
+def test_saturation_and_anti_windup_mirror_reference(suite, tmp_path):
+    """With a tight DAC limit the command saturates on the lobe; the C and Python agree exactly,
+    including the repetitive memory fed e = 0 while saturated."""
+    from generator.fwmodel import build_firmware_model
+    limit = 0.009
+    model = build_firmware_model(suite, ["F"], fx.cam_table(), suite_hash=suite["content_hash"], u_limit_m=limit)
+    lib = fw.build_host_library(model, tmp_path, config={"max_tracking_error_m": 0.05})   # no fault stop
+    ctrl = fx.reference_controller(None, suite["controllers"]["F"], u_limit_m=limit)
+    enc, mas, v = fx.python_closed_loop(ctrl, fx.cam_table(), 2000)
+    assert np.sum(np.abs(v) >= limit) > 20                          # it really saturates
+    out = fw.HostFirmware(lib).run(enc, mas)
+    assert np.max(np.abs(out["v3m"] - v)) / limit < 1e-9

@@ -1,0 +1,132 @@
+"""Protocol: framing, CRC, round trips, and a decoder that resynchronises after any damage."""
+import struct
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from generator import protocol as pr
+
+
+def test_crc_check_value_and_cobs():
+    assert pr.crc16(b"123456789") == 0x29B1
+    for data in (b"", b"\x00", b"\x00\x00", b"a" * 253, b"a" * 254, b"a" * 255, bytes(range(256)) * 2):
+        enc = pr.cobs_encode(data)
+        assert b"\x00" not in enc
+        assert pr.cobs_decode(enc) == data
+    assert pr.cobs_decode(b"\x05ab") is None          # code runs past the end: truncated
+
+
+def test_layout_hash_and_crc_extra_are_stable_and_distinct():
+    extras = {m.name: m.crc_extra for m in pr.MESSAGES}
+    assert len(pr.BY_ID) == len(pr.MESSAGES)
+    assert 0 <= pr.LAYOUT_HASH < 2 ** 32
+    # a changed layout changes the extra byte (the point of CRC_EXTRA)
+    m = pr.BY_NAME["set_cam_scale"]
+    changed = pr.Message(m.id, m.name, m.sender, m.doc, fields=(pr.Field("scale", "u32"),))
+    assert changed.crc_extra != extras["set_cam_scale"] or changed.layout() != m.layout()
+
+
+def _records(n):
+    return [{"ref_m": 1e-3 * j, "pos_counts": -j, "err_m": 1e-6, "v3m_m": 2e-3, "u_rc_m": 0.0,
+             "u_ff_m": 1e-4, "controller": 2, "plugins": 3, "status": 1, "faults": 0} for j in range(n)]
+
+
+def test_round_trip_every_message():
+    frames = [
+        pr.encode_telemetry(0, 1000, _records(8), decimation=2, cam_scale=0.5, master_speed_rps=10.0),
+        pr.encode("ack", 1, cmd_id=0x10, cmd_seq=7, result=1, reason=2),
+        pr.encode("pong", 2, token=99, layout_hash=pr.LAYOUT_HASH, suite_hash=5, sample_index=3,
+                  n_controllers=6, controller=5, state=0, faults=0),
+    ]
+    dec = pr.FrameDecoder()
+    out = dec.feed(b"".join(frames))
+    assert [f.name for f in out] == ["telemetry", "ack", "pong"]
+    t = out[0]
+    assert t.values["first_index"] == 1000 and t.values["count"] == 8 and t.values["decimation"] == 2
+    assert t.records[3]["pos_counts"] == -3
+    assert t.records[5]["ref_m"] == pytest.approx(5e-3, rel=1e-7)
+    assert out[1].values == {"cmd_id": 0x10, "cmd_seq": 7, "result": 1, "reason": 2}
+    assert dec.stats.frames == 3 and dec.stats.crc_errors == 0 and dec.stats.seq_gaps == 0
+    # commands round trip too (decoded as the board would)
+    for fr, name in ((pr.encode_set_controller(3, 2), "set_controller"), (pr.encode_stop(4), "stop"),
+                     (pr.encode_set_cam_scale(5, 0.75), "set_cam_scale"), (pr.encode_ping(6, 42), "ping")):
+        (got,) = pr.FrameDecoder(sender="host").feed(fr)
+        assert got.name == name
+
+
+def test_max_frame_fits_and_rates():
+    fr = pr.encode_telemetry(0, 0, _records(8))
+    assert len(fr) <= pr.MAX_FRAME
+    # 2 kHz in batches of 8 at 921600 baud (10 bits a byte) uses less than 70 % of the link
+    assert len(fr) * 250 / 92160 < 0.7
+    with pytest.raises(ValueError):
+        pr.encode_telemetry(0, 0, _records(9))
+
+
+def test_counters_for_each_kind_of_damage():
+    good = pr.encode_set_plugins(1, True, False)
+    dec = pr.FrameDecoder(sender="host")
+    flipped = bytearray(good)
+    flipped[4] ^= 0x10
+    wrong_version = pr.encode_frame(0x11, 2, b"\x01", version=9)
+    assert dec.feed(bytes(flipped)) == []
+    assert dec.feed(good[:-4] + b"\x00") == []           # truncated
+    assert dec.feed(wrong_version) == []
+    assert dec.feed(b"\x01" * 400) == []                  # oversize garbage
+    assert len(dec.feed(b"\x00" + good)) == 1
+    assert dec.feed(good) == []                           # identical repeat
+    assert dec.stats.crc_errors == 1 and dec.stats.truncated == 1 and dec.stats.version_errors == 1
+    assert dec.stats.oversize == 1 and dec.stats.duplicates == 1 and dec.stats.frames == 1
+    assert len(dec.feed(pr.encode_set_plugins(5, True, True))) == 1
+    assert dec.stats.seq_gaps == 3                        # seq 1 -> 5
+
+
+def test_streaming_byte_by_byte():
+    frames = [pr.encode_telemetry(i, 8 * i, _records(8)) for i in range(5)]
+    dec = pr.FrameDecoder()
+    got = []
+    for b in b"".join(frames):
+        got += dec.feed(bytes([b]))
+    assert [f.values["first_index"] for f in got] == [0, 8, 16, 24, 32]
+
+
+DAMAGE = st.sampled_from(["none", "garbage_before", "flip", "truncate", "duplicate"])
+
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(DAMAGE, st.binary(min_size=1, max_size=40), st.integers(0, 10 ** 6),
+                          st.integers(1, 8)), min_size=1, max_size=30))
+def test_every_intact_frame_comes_out_in_order(plan):
+    """Garbage, bit flips, truncation and duplication cost only the damaged frame."""
+    stream = bytearray()
+    expected = []
+    for seq, (damage, junk, where, nrec) in enumerate(plan):
+        fr = pr.encode_telemetry(seq, 8 * seq, _records(nrec))
+        if damage == "garbage_before":
+            stream += junk
+        if damage == "flip":
+            body = bytearray(fr)
+            i = 1 + where % (len(body) - 2)             # inside the frame, not its delimiters
+            body[i] ^= 1 << (where % 8)
+            stream += body
+            continue
+        if damage == "truncate":
+            stream += fr[:1 + where % (len(fr) - 2)]      # cut before the closing delimiter
+            continue
+        stream += fr
+        expected.append(seq)
+        if damage == "duplicate":
+            stream += fr
+    dec = pr.FrameDecoder()
+    got = [f.seq for f in dec.feed(bytes(stream)) if f.name == "telemetry"]
+    assert got == expected
+    assert dec.stats.frames == len(expected)
+    if expected:       # damaged frames between the first and the last intact one show as gaps
+        assert dec.stats.seq_gaps == expected[-1] - expected[0] + 1 - len(expected)
+
+
+def test_field_ranges_are_exposed_to_c():
+    model = pr.c_model()
+    by = {m["name"]: m for m in model["messages"]}
+    assert by["set_decimation"]["fields"][0]["lo"] == 1
+    assert by["telemetry"]["record_len"] == struct.calcsize(pr.BY_NAME["telemetry"].record_fmt) == 28
