@@ -29,15 +29,18 @@ CORE_C = ["hc_ctrl.c", "hc_dsp.c", "hc_data.c", "hc_proto.c"]
 COMMON = ["hc_types.h", "hc_config.h", "hc_dsp.h", "hc_dsp.c", "hc_data.h", "hc_data.c", "hc_proto.h",
           "hc_proto.c", "hc_hal.h", "hc_ctrl.h", "hc_ctrl.c", "Makefile", "README.md"]
 
+# sim targets also carry the fault-injection hook (hc_sim_poison), the fuzz target and a
+# closed-loop self test for the sanitizers (make fuzz / make sanitize)
+SIM_EXTRA = ["hc_hal_sim.c", "hc_fuzz.c", "hc_selftest.c"]
 TARGETS = {
     "host": {"name": "host", "real": "double", "cc": "gcc", "opt": "-O2", "arch_flags": "",
-             "sample_ring": 1 << 16, "tx_ring": 1 << 22, "files": COMMON + ["hc_hal_sim.c"]},
+             "sample_ring": 1 << 16, "tx_ring": 1 << 22, "test_hooks": 1, "files": COMMON + SIM_EXTRA},
     "generic-f32": {"name": "generic-f32", "real": "float", "cc": "cc", "opt": "-O2", "arch_flags": "",
-                    "sample_ring": 64, "tx_ring": 2048, "files": COMMON + ["hc_hal_sim.c"]},
+                    "sample_ring": 64, "tx_ring": 2048, "test_hooks": 1, "files": COMMON + SIM_EXTRA},
     "cortex-m4f": {"name": "cortex-m4f", "real": "float", "cc": "arm-none-eabi-gcc", "opt": "-O2",
                    "arch_flags": "-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard",
                    "size_tool": "arm-none-eabi-size", "core_hz": 168_000_000, "flash_kb": 1024,
-                   "ram_kb": 128, "sample_ring": 64, "tx_ring": 2048,
+                   "ram_kb": 128, "sample_ring": 64, "tx_ring": 2048, "test_hooks": 0,
                    "files": COMMON + ["hc_hal_board.c", "main_cm4.c", "startup_cm4.c", "link_cm4.ld"]},
 }
 
@@ -54,10 +57,44 @@ DEFAULT_CONFIG = {
     "periodic_fade_ticks": 2000,    # periodic offset after a switch fades over 10 revolutions
     "safe_pos_m": 0.0,
     "stop_rate_m_s": 0.005,
-    "max_enc_step_counts": 2500,    # 1.5 m/s in one tick
+    "max_enc_step_counts": None,    # None: derived, (v_max T + margin) / count (2667 by default)
     "max_tracking_error_m": 0.003,
     "init_decimation": 1,
+    # safety supervision (README "Safety supervision"); a time of 0 disables that check
+    "end_stop_m": 0.0254,           # mechanical end stops +-25.4 mm (documentation and a check)
+    "soft_limit_m": 0.023,          # soft stroke limit on the measured position and the reference
+    "v_max_m_s": 3.0,               # fastest real motion (default rig: 2.2 m/s seen, loop unstable): a larger step is a jump
+    "enc_jump_margin_m": 1e-4,      # added to v_max T (quantisation, vibration)
+    "stuck_ms": 2.0,                # encoder unchanged this long ...
+    "stuck_error_m": 0.001,         # ... while v_3m moved more than this over that time: stuck
+    "sat_fault_ms": 25.0,           # DAC command saturated this long without a break: fault
+    "link_timeout_s": 1.0,          # no valid host frame (command or ping) this long: LINK_LOST
 }
+
+
+def _derive_config(cfg: dict, model: dict) -> dict:
+    """Check the safety configuration against the model; add the per-tick values the C needs."""
+    dt = model["dt"]
+    for k in ("end_stop_m", "soft_limit_m", "v_max_m_s", "enc_jump_margin_m", "stuck_ms", "stuck_error_m",
+              "sat_fault_ms", "link_timeout_s"):
+        v = cfg[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise InputError(f"firmware configuration {k} must be a finite number >= 0, got {v!r}")
+    if not 0 < cfg["soft_limit_m"] < cfg["end_stop_m"]:
+        raise InputError(f"soft_limit_m {cfg['soft_limit_m']} must lie inside the end stops "
+                         f"+-{cfg['end_stop_m']} m")
+    if abs(cfg["safe_pos_m"]) >= cfg["soft_limit_m"]:
+        raise InputError(f"safe_pos_m {cfg['safe_pos_m']} must lie inside the soft limits +-{cfg['soft_limit_m']} m")
+    peak = max(abs(x) for x in model["cam"]["table_m"]) * max(1.0, cfg["init_scale"])
+    if peak >= cfg["soft_limit_m"]:
+        raise InputError(f"cam table reaches {peak:.6g} m, beyond the soft limits +-{cfg['soft_limit_m']} m")
+    if cfg["max_enc_step_counts"] is None:
+        cfg["max_enc_step_counts"] = int(math.ceil((cfg["v_max_m_s"] * dt + cfg["enc_jump_margin_m"])
+                                                   / cfg["encoder_m_per_count"]))
+    cfg["stuck_ticks"] = int(math.ceil(cfg["stuck_ms"] * 1e-3 / dt - 1e-9))
+    cfg["sat_fault_ticks"] = int(math.ceil(cfg["sat_fault_ms"] * 1e-3 / dt - 1e-9))
+    cfg["link_timeout_ticks"] = int(math.ceil(cfg["link_timeout_s"] / dt - 1e-9))
+    return cfg
 
 
 def _c_literal(x: float, real: str) -> str:
@@ -97,7 +134,8 @@ def _sizes(model: dict) -> dict:
     return {"max_stages": max(len(c["sos"]) for c in cs), "rc_n": ns.pop(),
             "rc_size": max(c["rc"]["size"] for c in cs), "p_max": max(c["ff"]["p"] for c in cs),
             "hist_max": max(1, max(c["ff"]["hist_len"] for c in cs)),
-            "uhist_max": max(1, max(len(c["ff"]["b_a"]) - 1 for c in cs))}
+            "uhist_max": max(1, max(len(c["ff"]["b_a"]) - 1 for c in cs)),
+            "bp_max": max(1, max(len(c["rc"].get("bp", [])) for c in cs))}
 
 
 def _banner(model: dict, target: str, comment: tuple[str, str]) -> str:
@@ -122,6 +160,7 @@ def render(model: dict, target: str, out_dir, config: dict | None = None) -> lis
     cfg.update(config or {})
     cfg["rebase_decay"] = math.exp(-model["dt"] / cfg["rebase_tau_s"])
     cfg["rebase_ticks"] = int(round(5 * cfg["rebase_tau_s"] / model["dt"]))
+    _derive_config(cfg, model)
     tgt = TARGETS[target]
     ctx = {
         "model": model, "target": tgt, "cfg": cfg, "sizes": _sizes(model), "proto": protocol.c_model(),
@@ -177,6 +216,7 @@ typedef struct {{
     hc_real_t r_m, y_m, e_m, u_rc_m, u_fb_m, u_ff_m, offset_m, v_unsat_m, v3m_m, rc_gain, ff_gain,
               cam_scale, master_speed_rps;
     uint32_t sample_index, controller, plugins, status, faults, state;
+    uint32_t first_fault, link_silent_ticks, open_loop;
 }} hc_signals_t;
 typedef struct {{
     uint32_t rx_frames, rx_crc_errors, rx_bad_frames, rx_overflow, rx_duplicates, tx_dropped,
@@ -195,6 +235,7 @@ void hc_set_rc_transfer(uint32_t mode);
 void hc_set_switch_warmup(uint32_t ticks);
 void hc_sim_set_inputs(int32_t encoder_counts, uint32_t master_counts);
 hc_real_t hc_sim_dac(void);
+void hc_sim_poison(uint32_t slot, hc_real_t value);
 void hc_sim_run(uint32_t n, const int32_t *encoder_counts, const uint32_t *master_counts, hc_real_t *out);
 """
 
@@ -283,7 +324,14 @@ class HostFirmware:
         return {k: getattr(s, k) for k in (
             "r_m", "y_m", "e_m", "u_rc_m", "u_fb_m", "u_ff_m", "offset_m", "v_unsat_m", "v3m_m",
             "rc_gain", "ff_gain", "cam_scale", "master_speed_rps", "sample_index", "controller", "plugins",
-            "status", "faults", "state")}
+            "status", "faults", "state", "first_fault", "link_silent_ticks", "open_loop")}
+
+    POISON_SLOTS = {"kfb_state": 0, "rc_memory": 1, "offset": 2, "ff_history": 3, "cam_scale": 4}
+
+    def poison(self, slot: str, value: float = math.nan) -> None:
+        """Fault injection (sim builds only): overwrite one piece of controller state with `value`
+        (NaN by default), as a RAM upset would; the next hc_step() must catch it."""
+        self.lib.hc_sim_poison(self.POISON_SLOTS[slot], value)
 
     def link_stats(self) -> dict:
         s = self.lib.hc_link_stats()

@@ -71,8 +71,14 @@ def _rc_record(name: str, rc: dict, n_per_rev: int) -> dict:
     if n <= g_lead:
         raise InputError(f"controller {name}: repetitive N = {n} must exceed the advance {g_lead}")
     tail = max(g.size - 1 - g_lead, q.size - 1 - q_half, 0)
+    # split design: u_rc = (g * s) / B^+(z^-1), B^+ monic (generator.repetitive.RepetitiveController)
+    b_plus = np.atleast_1d(np.asarray(rc.get("b_plus", [1.0]), float))
+    if b_plus.size == 0 or abs(b_plus[0] - 1.0) > 1e-12:
+        raise InputError(f"controller {name}: repetitive B^+ must be monic, got {b_plus[:1]}")
+    if b_plus.size > 1 and np.any(np.abs(np.roots(b_plus)) >= 1):
+        raise InputError(f"controller {name}: repetitive B^+ has zeros on or outside the unit circle")
     return {"n": n, "g_taps": _floats(g), "g_lead": g_lead, "q_taps": _floats(q), "q_lead": q_half,
-            "size": n + tail}
+            "size": n + tail, "bp": _floats(b_plus[1:])}
 
 
 def _ff_record(name: str, ff: dict) -> dict:

@@ -385,6 +385,40 @@ def _evaluate(Gw: Ss, Gz: Ss, Wr: Ss, b: float, timeout_s: float):
     return Attempt(b, ok, pk, om, syn.gamma, stable, reason), syn
 
 
+DIPOLE_REL_TOL = 0.15
+
+
+def cancel_dipoles(K: Ss, rel_tol: float = DIPOLE_REL_TOL) -> tuple[Ss, int]:
+    """K with its nearly cancelling real pole-zero pairs removed (w-plane).
+
+    Why: the synthesis leaves slow dipoles next to the integrator-like pole of W_p (1/tau is
+    0.1 rad/s); balanced truncation keeps them, and a closed-loop zero that close to z = 1 makes
+    the repetitive plug-in learn the cam's low harmonics at a crawl.  A pair (z, p) is removed if
+    |z - p| < rel_tol |p|; the high-frequency gain is unchanged.  Returns (K', pairs removed);
+    the caller keeps K' only if condition (8) and stability still hold."""
+    sys = K.to_control()
+    zeros = list(np.atleast_1d(control.zeros(sys)))
+    poles = list(np.atleast_1d(control.poles(sys)))
+    removed = 0
+    for p in sorted((x for x in poles if abs(x.imag) < 1e-9 and x.real < 0), key=lambda x: -x.real):
+        real_z = [z for z in zeros if abs(z.imag) < 1e-9 and np.isfinite(z)]
+        if not real_z:
+            break
+        z = min(real_z, key=lambda x: abs(x - p))
+        if abs(z - p) < rel_tol * abs(p):
+            zeros.remove(z)
+            poles.remove(p)
+            removed += 1
+    if not removed:
+        return K, 0
+    tf = control.tf(sys)
+    num0, den0 = np.asarray(tf.num[0][0], float), np.asarray(tf.den[0][0], float)
+    k = float(num0[np.flatnonzero(np.abs(num0) > 1e-14 * np.max(np.abs(num0)))[0]] / den0[0])
+    num = np.real(k * np.poly(zeros)) if zeros else np.array([k])
+    den = np.real(np.poly(poles))
+    return tf_to_ss(num, den), removed
+
+
 def reduce_controller(Gw: Ss, Gz: Ss, K: Ss, Wp: Ss, Wr: Ss, limit: float = 1.0):
     """Lowest-order balanced truncation of K that keeps condition (8) < limit and stability.
 
@@ -396,12 +430,18 @@ def reduce_controller(Gw: Ss, Gz: Ss, K: Ss, Wp: Ss, Wr: Ss, limit: float = 1.0)
         cands = [(Ss.of(kc), "minreal (cancelling pole-zero pairs)")] if kc.nstates < n else []
     except Exception:  # noqa: BLE001 - reduction is optional; full order is always valid
         cands = []
-    for r in range(1, n):
-        try:
-            cands.append((Ss.of(control.balred(K.to_control(), r, method="truncate")),
-                          f"balanced truncation {n} -> {r}"))
-        except Exception:  # noqa: BLE001
-            continue
+    bases = [(K, "")]
+    Kd, n_dip = cancel_dipoles(K)
+    if n_dip:
+        cands.append((Kd, f"{n_dip} near pole-zero pair(s) cancelled"))
+        bases.append((Kd, f"{n_dip} near pole-zero pair(s) cancelled, then "))
+    for base, prefix in bases:
+        for r in range(1, base.order):
+            try:
+                cands.append((Ss.of(control.balred(base.to_control(), r, method="truncate")),
+                              f"{prefix}balanced truncation {base.order} -> {r}"))
+            except Exception:  # noqa: BLE001
+                continue
     for Kr, how in sorted(cands, key=lambda c: c[0].order):
         pk, om = rp_peak(Gw, Kr, Wp, Wr)
         if pk < limit and is_stable_z(Gz, w_to_z(Kr))[0]:

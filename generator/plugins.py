@@ -104,6 +104,12 @@ def design_plugins(p_num, p_den, k_num, k_den, wr_num, wr_den, dt: float, n_per_
     return PluginDesign(rc, q_name, 1.0 - level, ff, float(np.max(m_cl[np.isfinite(m_cl)])))
 
 
+# Learning gains tried for each Q, largest first: a smaller k_r (eq. 17) shrinks |M T_o| where the
+# feedback loop's uncertainty is large, so a wider-band Q can stay robustly stable; it learns more
+# slowly but leaves less error at the cam's upper harmonics than a narrower Q would.
+K_R_CANDIDATES = (1.0, 0.5)
+
+
 def _choose_q(b_cl, a_cl, d, n, k_r, omega, m_cl, dt):
     """Mildest zero-phase Q for which the repetitive loop is robustly stable.
 
@@ -113,11 +119,13 @@ def _choose_q(b_cl, a_cl, d, n, k_r, omega, m_cl, dt):
     by the feedback loop's uncertainty, so learning may go on above the frequency where M_cl > 1.
     """
     best = None
+    gains = [g for g in K_R_CANDIDATES if g <= k_r] or [k_r]
     for name, taps in repetitive.Q_CANDIDATES:
-        des = repetitive.design(b_cl, a_cl, d, n, q_taps=taps, k_r=k_r, split=True)
-        level = repetitive.robust_rc_level(omega, des, m_cl)
-        if level < 1.0:
-            return des, name, level
+        for g in gains:
+            des = repetitive.design(b_cl, a_cl, d, n, q_taps=taps, k_r=g, split=True)
+            level = repetitive.robust_rc_level(omega, des, m_cl)
+            if level < 1.0:
+                return des, name if g == 1.0 else f"{name}, k_r {g:g}", level
         if best is None or level < best[1]:
             best = (name, level, des)
     w = np.asarray(omega, float)

@@ -43,6 +43,7 @@ class Field:
     doc: str = ""
     lo: float | None = None         # commands: accepted range (inclusive); None = any
     hi: float | str | None = None   # a str names a firmware constant (checked by the board only)
+    default: float | None = None    # pack_payload fills a missing field with it (fields added later)
 
     @property
     def size(self) -> int:
@@ -110,8 +111,14 @@ REASON = {"NONE": 0, "BAD_LENGTH": 1, "OUT_OF_RANGE": 2, "BAD_VERSION": 3, "QUEU
           "NOT_A_COMMAND": 5}
 PLUGIN_BITS = {"RC": 1, "FF": 2}
 STATUS_BITS = {"SATURATED": 1, "STOPPING": 2, "HOLDING": 4, "REBASING": 8, "RC_FADING": 16,
-               "SWITCHING": 32, "FF_FADING": 64}
-FAULT_BITS = {"ENCODER_JUMP": 1, "TRACKING": 2, "NONFINITE": 4, "OVERRUN": 8}
+               "SWITCHING": 32, "FF_FADING": 64,
+               "LINK_LOST": 128}        # no valid host frame for the link timeout; the loop runs on
+# Latched until clear_fault; each one ramps the rig to the safe hold (README "Safety supervision").
+# Sensor faults (ENCODER_JUMP, ENCODER_STUCK, NONFINITE) hold open loop: the command itself ramps.
+FAULT_BITS = {"ENCODER_JUMP": 1, "TRACKING": 2, "NONFINITE": 4, "OVERRUN": 8,
+              "ENCODER_STUCK": 16,      # encoder unchanged while the command is far from it
+              "SOFT_LIMIT": 32,         # measured position or reference beyond the soft stroke limit
+              "SATURATION": 64}         # the DAC command saturated for too long
 STATE = {"TRACKING": 0, "STOPPING": 1, "HOLDING": 2}
 
 # --- messages ---------------------------------------------------------------------------------
@@ -135,7 +142,9 @@ MESSAGES = (
                     Field("decimation", "u8", "", "ticks between records"),
                     Field("reserved", "u16"),
                     Field("cam_scale", "f32", "", "cam scale at the first record"),
-                    Field("master_speed_rps", "f32", "rev/s", "master speed at the first record")),
+                    Field("master_speed_rps", "f32", "rev/s", "master speed at the first record"),
+                    Field("first_fault", "u8", "", "FAULT_BITS: the fault that latched first (0: none)",
+                          default=0)),
             record=_SAMPLE, max_records=8),
     Message(0x02, "ack", "board", "answer to every command",
             fields=(Field("cmd_id", "u8"), Field("cmd_seq", "u8"), Field("result", "u8", "", "RESULT"),
@@ -146,7 +155,9 @@ MESSAGES = (
                     Field("suite_hash", "u32", "", "first 32 bits of the suite hash"),
                     Field("sample_index", "u32", "samples"),
                     Field("n_controllers", "u8"), Field("controller", "u8"),
-                    Field("state", "u8", "", "STATE"), Field("faults", "u8", "", "FAULT_BITS"))),
+                    Field("state", "u8", "", "STATE"), Field("faults", "u8", "", "FAULT_BITS"),
+                    Field("first_fault", "u8", "", "FAULT_BITS: the fault that latched first (0: none)",
+                          default=0))),
     Message(0x10, "set_controller", "host", "switch the feedback controller (bumpless)",
             fields=(Field("index", "u8", "", "0 .. n_controllers-1", lo=0, hi="n_controllers - 1"),)),
     Message(0x11, "set_plugins", "host", "enable plug-ins (bumpless fade)",
@@ -219,10 +230,12 @@ def _check_range(msg: Message, values: dict) -> None:
 
 
 def pack_payload(msg: Message, values: dict, records: list[dict] | None = None) -> bytes:
-    missing = [f.name for f in msg.fields if f.name not in values and f.name != "count"]
+    missing = [f.name for f in msg.fields
+               if f.name not in values and f.name != "count" and f.default is None]
     if missing:
         raise ValueError(f"{msg.name}: missing fields {missing}")
-    vals = dict(values)
+    vals = {f.name: f.default for f in msg.fields if f.default is not None}
+    vals.update(values)
     if msg.record:
         records = list(records or [])
         if len(records) > msg.max_records:
@@ -269,9 +282,10 @@ def encode_set_decimation(seq: int, factor: int) -> bytes:
 
 
 def encode_telemetry(seq: int, first_index: int, records: list[dict], decimation: int = 1,
-                     cam_scale: float = 1.0, master_speed_rps: float = 10.0) -> bytes:
+                     cam_scale: float = 1.0, master_speed_rps: float = 10.0, first_fault: int = 0) -> bytes:
     return encode("telemetry", seq, records=records, first_index=first_index, decimation=decimation,
-                  reserved=0, cam_scale=cam_scale, master_speed_rps=master_speed_rps)
+                  reserved=0, cam_scale=cam_scale, master_speed_rps=master_speed_rps,
+                  first_fault=first_fault)
 
 
 # --- streaming decoder ------------------------------------------------------------------------

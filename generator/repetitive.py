@@ -22,17 +22,43 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import binom
 
-# Zero-phase low-pass candidates, mildest first: symmetric taps [q_-h .. q_0 .. q_h].
-Q_CANDIDATES = (
-    ("Q=1", (1.0,)),
-    ("[0.05 0.9 0.05]", (0.05, 0.9, 0.05)),
-    ("[0.1 0.8 0.1]", (0.1, 0.8, 0.1)),
-    ("[0.25 0.5 0.25]", (0.25, 0.5, 0.25)),
-    ("binomial-5", (1 / 16, 4 / 16, 6 / 16, 4 / 16, 1 / 16)),
-    ("binomial-7", tuple(np.array([1, 6, 15, 20, 15, 6, 1]) / 64)),
-    ("binomial-9", tuple(np.array([1, 8, 28, 56, 70, 56, 28, 8, 1]) / 256)),
-    *((f"binomial-{k}", tuple(binom(k - 1, np.arange(k)) / 2.0 ** (k - 1))) for k in (11, 13, 15, 17)),
-)
+# Split design: 1/B^+ is folded into M as its impulse response, truncated where the remaining
+# tail holds less than FOLD_TOL of its l1 norm, so K_rep stays an FIR (float32-friendly, one
+# shared realisation in Python and C); acceptable zeros (radius < 0.95) decay within ~200 taps.
+FOLD_TOL = 1e-4
+FOLD_MAX_TAPS = 400
+
+# Sharp zero-phase low-passes: 41-tap Hamming-windowed sinc (unit DC gain).  Unlike the binomial
+# family they keep |Q| within 1 % of 1 up to near their cut-off, so the cam's upper harmonics are
+# still learned, and fall steeply beyond it where the loop's uncertainty is large.
+SHARP_Q_TAPS = 41
+SHARP_Q_CUTOFFS_HZ = (450.0, 400.0, 350.0, 300.0, 250.0, 200.0, 150.0, 100.0)
+Q_MAX_GAIN = 1.01      # windowed-sinc passband ripple; the robust-stability level accounts for |Q|
+
+
+def _sharp_q(cutoff_hz: float, fs_hz: float = 2000.0, taps: int = SHARP_Q_TAPS) -> tuple:
+    from scipy.signal import firwin
+    return tuple(firwin(taps, cutoff_hz, fs=fs_hz, window="hamming"))
+
+
+def _learning_band(taps, n_grid: int = 4097) -> float:
+    """Highest frequency (rad/sample) below which |Q| stays >= 0.95: the candidates' sort key."""
+    w = np.linspace(0.0, np.pi, n_grid)
+    q = np.abs(q_response(taps, w))
+    below = np.flatnonzero(q < 0.95)
+    return float(w[below[0]]) if below.size else float(np.pi)
+
+
+def _candidates() -> tuple:
+    base = [
+        ("Q=1", (1.0,)),
+        ("[0.05 0.9 0.05]", (0.05, 0.9, 0.05)),
+        ("[0.1 0.8 0.1]", (0.1, 0.8, 0.1)),
+        ("[0.25 0.5 0.25]", (0.25, 0.5, 0.25)),
+        *((f"binomial-{k}", tuple(binom(k - 1, np.arange(k)) / 2.0 ** (k - 1))) for k in (5, 7, 9, 11, 13, 15, 17)),
+        *((f"sharp-{c:g}Hz", _sharp_q(c)) for c in SHARP_Q_CUTOFFS_HZ),
+    ]
+    return tuple(sorted(base, key=lambda c: -_learning_band(c[1])))   # mildest (widest band) first
 
 
 def poly_response(coeffs, omega, lead: int = 0) -> np.ndarray:
@@ -47,6 +73,10 @@ def q_response(q_taps, omega) -> np.ndarray:
     """Real response of a symmetric (zero-phase) filter centred on its middle tap."""
     q = np.asarray(q_taps, float)
     return poly_response(q, omega, lead=(q.size - 1) // 2).real
+
+
+# Zero-phase low-pass candidates, mildest (widest learning band) first.
+Q_CANDIDATES = _candidates()
 
 
 def closed_loop_bound(m_ol, s_o, t_o) -> np.ndarray:
@@ -137,6 +167,19 @@ class RepetitiveDesign:
         return q_response(self.q_taps, omega)
 
 
+def fold_inverse(b_plus, tol: float = FOLD_TOL, max_taps: int = FOLD_MAX_TAPS) -> np.ndarray:
+    """Impulse response of 1/B^+(z^-1) (B^+ monic, zeros inside the circle), truncated where the
+    tail's l1 norm falls below tol of the whole; fails loudly if that needs more than max_taps."""
+    from scipy.signal import lfilter
+    h = lfilter([1.0], np.asarray(b_plus, float), np.r_[1.0, np.zeros(4 * max_taps)])
+    tail = np.cumsum(np.abs(h[::-1]))[::-1]
+    keep = int(np.argmax(tail < tol * tail[0]))
+    if keep == 0 or keep > max_taps:
+        raise ValueError(f"1/B^+ needs {keep or 'over ' + str(4 * max_taps)} taps to reach {tol:g}; "
+                         "its zeros are too close to the unit circle to cancel")
+    return h[:keep]
+
+
 def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0,
            split: bool = False, max_radius: float = 0.95, min_dist_minus1: float = 0.5) -> RepetitiveDesign:
     """Repetitive controller for T_o = z^-d B_cl / A_cl, N samples a period.
@@ -147,7 +190,8 @@ def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0,
     b = max_w |B_cl^-|^2 (Tomizuka's prototype bound), so M T_o = |B^-|^2 / b peaks at exactly 1.
     It matters when B_cl carries slow or lightly damped zeros (a controller that cancels plant
     poles puts them there): then |B_cl|^2 / (sum |b_i|)^2 is tiny where the cam's harmonics are
-    and the FIR form would hardly learn.
+    and the FIR form would hardly learn.  1/B^+ is folded into M (fold_inverse), so the design is
+    still an FIR: b_plus of the result is [1].
     """
     b = np.atleast_1d(np.asarray(b_cl, float))
     a = np.atleast_1d(np.asarray(a_cl, float))
@@ -162,8 +206,8 @@ def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0,
         raise ValueError(f"delay d must be a non-negative integer, got {d}")
     if q.size % 2 != 1 or not np.allclose(q, q[::-1]):
         raise ValueError(f"Q must be symmetric with an odd number of taps (zero phase), got {q}")
-    if abs(q.sum() - 1) > 1e-9 or np.any(np.abs(q_response(q, np.linspace(0, np.pi, 257))) > 1 + 1e-9):
-        raise ValueError(f"Q must have unit DC gain and |Q| <= 1, got {q}")
+    if abs(q.sum() - 1) > 1e-9 or np.any(np.abs(q_response(q, np.linspace(0, np.pi, 257))) > Q_MAX_GAIN):
+        raise ValueError(f"Q must have unit DC gain and |Q| <= {Q_MAX_GAIN}, got {q}")
     if not 0 < k_r < 2:
         raise ValueError(f"repetitive gain k_r must be in (0, 2), got {k_r}")
     if np.any(np.abs(np.roots(a)) >= 1) if a.size > 1 else False:
@@ -181,6 +225,9 @@ def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0,
         bn = float(np.sum(np.abs(b)) ** 2)
     # A_cl(z^-1) B^-(z): B^-(z) = sum b_i z^{+i}; with reversed taps it is a z^-1 polynomial led by m.
     taps = k_r * np.convolve(b_minus[::-1], a) / bn
+    if b_plus.size > 1:
+        taps = np.convolve(taps, fold_inverse(b_plus))
+        b_plus = np.array([1.0])
     d, n = int(d), int(n)
     lead = d + b_minus.size - 1
     design_ = RepetitiveDesign(n, d, b, a, q, float(k_r), taps, lead, bn, b_plus)
@@ -253,3 +300,4 @@ class RepetitiveController:
 
     def run(self, e) -> np.ndarray:
         return np.array([self.step(x) for x in np.asarray(e, float)])
+

@@ -17,13 +17,20 @@ import numpy as np
 from .repetitive import poly_response
 
 
-def split_zeros(b, max_radius: float = 0.95, min_dist_minus1: float = 0.5):
-    """(B^a, B^u) with B = B^a B^u; b0 stays in B^a, B^u is monic in z^-1 (B^u = prod (1 - z_i z^-1))."""
+def split_zeros(b, max_radius: float = 0.95, min_dist_minus1: float = 0.5, slow_real_max: float | None = None):
+    """(B^a, B^u) with B = B^a B^u; b0 stays in B^a, B^u is monic in z^-1 (B^u = prod (1 - z_i z^-1)).
+
+    slow_real_max: also accept real zeros in (0, slow_real_max): slow but not oscillatory, their
+    inverse is a well-damped first-order recursion (a closed loop with integral action carries
+    such a zero next to its slow pole)."""
     b = np.atleast_1d(np.asarray(b, float))
     if b.size == 0 or b[0] == 0:
         raise ValueError("B must start with b0 != 0 (put pure delays in d)")
     zeros = np.roots(b) if b.size > 1 else np.array([])
     bad = (np.abs(zeros) >= max_radius) | (np.abs(zeros + 1) <= min_dist_minus1)
+    if slow_real_max is not None:
+        slow = (np.abs(zeros.imag) <= 1e-12) & (zeros.real > 0) & (zeros.real < slow_real_max)
+        bad &= ~slow
     # keep conjugate pairs together so both factors have real coefficients
     for i, z in enumerate(zeros):
         if abs(z.imag) > 1e-12:

@@ -93,7 +93,7 @@ def reference_controller(model_ctrl, suite_ctrl: dict, u_limit_m: float = 0.02):
     rc, ff = suite_ctrl["plugins"]["rc"], suite_ctrl["plugins"]["ff"]
     arr = lambda k, d: np.asarray(d[k], float)
     rdes = RepetitiveDesign(rc["n"], rc["d"], arr("b_cl", rc), arr("a_cl", rc), arr("q_taps", rc), rc["k_r"],
-                            arr("m_taps", rc), rc["m_lead"], float(np.sum(np.abs(rc["b_cl"])) ** 2))
+                            arr("m_taps", rc), rc["m_lead"], float(np.sum(np.abs(rc["b_cl"])) ** 2), arr("b_plus", rc))
     fdes = ZpetcDesign(ff["d"], arr("a", ff), arr("b", ff), arr("b_a", ff), arr("b_u", ff), arr("num", ff),
                        ff["preview"])
     return ReferenceController(SosFilter(suite_ctrl["kfb_sos"]), RepetitiveController(rdes),
@@ -120,8 +120,10 @@ class CamPreview:
     def __call__(self, master: int, p: int) -> np.ndarray:
         master %= self.cpr
         d = 0 if self.prev is None else (master - self.prev + self.cpr) % self.cpr
+        self.prev_was_none = self.prev is None
         self.prev = master
-        ph, dph, period = master * self.n, d * self.n, self.n * self.cpr
+        ph, period = master * self.n, self.n * self.cpr
+        dph = self.cpr if self.prev_was_none else d * self.n          # first tick: one point a tick
         out = np.empty(p + 1)
         for j in range(p + 1):
             out[j] = self.scale * self._at(ph)

@@ -55,11 +55,16 @@ def test_choose_q_mildest():
     assert rp.choose_q(w, np.full(w.size, 0.9)).name == "Q=1"
     mcl = 0.2 + 1.0 * (w / np.pi) ** 2                   # exceeds 1 near Nyquist
     pick = rp.choose_q(w, mcl)
-    assert pick.name == "[0.05 0.9 0.05]"
+    names = [n for n, _ in rp.Q_CANDIDATES]
+    assert pick.name == "sharp-450Hz"                        # widest learning band that passes
     assert np.all(np.abs(rp.q_response(pick.taps, w)) < 1 / mcl)
     assert np.any(1.0 >= 1 / mcl)                           # Q = 1 really fails
-    pick = rp.choose_q(w, 0.2 + 3.0 * (w / np.pi) ** 2)
-    assert pick.name in ("[0.1 0.8 0.1]", "[0.25 0.5 0.25]")
+    harder = 0.2 + 3.0 * (w / np.pi) ** 2
+    pick = rp.choose_q(w, harder)
+    # every milder candidate violates (18) somewhere; the pick does not
+    for name, taps in rp.Q_CANDIDATES[:names.index(pick.name)]:
+        assert np.any(np.abs(rp.q_response(taps, w)) >= 1 / harder), name
+    assert np.all(np.abs(rp.q_response(pick.taps, w)) < 1 / harder)
     des = rp.design(B_CL, A_CL, D, n=50, q_taps=pick.taps)
     assert rp.robust_rc_level(w, des, 0.2 + 3.0 * (w / np.pi) ** 2) < 1     # (18) implies small gain
     assert rp.robust_rc_level(w, rp.design(B_CL, A_CL, D, n=50), 0.2 + 3.0 * (w / np.pi) ** 2) > 1

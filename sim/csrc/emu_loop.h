@@ -1,0 +1,52 @@
+/*
+ * emu_loop.h - the host emulator: generated firmware + rig model + a HAL between them.
+ *
+ * One shared object holds the generated controller core (hc_ctrl.c, hc_dsp.c, hc_data.c,
+ * hc_proto.c), the rig (rig.c) and this file, which implements the firmware's HAL on the rig:
+ *   hc_hal_read_encoder  the rig's laser encoder counts after the previous tick
+ *   hc_hal_read_master   a master (spindle) encoder turning at a constant whole number of
+ *                        counts per tick, so the firmware's cam table is sampled exactly
+ *   hc_hal_write_dac     v_3m, held by the rig over the next control period (zero-order hold)
+ * Like the firmware, all state is static: load a private copy of the library per emulator.
+ * The loops are here, not in Python (one cffi call per run or per real-time chunk).
+ */
+#ifndef HC_EMU_LOOP_H
+#define HC_EMU_LOOP_H
+
+#include <stdint.h>
+
+#include "rig.h"
+
+/* why a tracking run stopped early (hc_emu_track's *reason) */
+enum { HC_EMU_OK = 0, HC_EMU_DIVERGED = 1, HC_EMU_STOP_HIT = 2, HC_EMU_NONFINITE = 3 };
+
+typedef struct {
+    uint64_t ticks;          /* firmware ticks run since hc_emu_init */
+    uint32_t master;         /* master counts the firmware reads at its next tick */
+    uint32_t master_step;    /* counts per tick (constant master speed) */
+    uint32_t master_cpr;     /* counts per master revolution */
+    int32_t encoder_counts;  /* laser encoder the firmware reads at its next tick */
+    double v3m_m;            /* last command written to the DAC */
+    hc_rig_out out;          /* rig outputs after the last period */
+} hc_emu_status;
+
+/* Reset firmware (hc_init) and rig (hc_rig_init with seed); master at angle 0. */
+void hc_emu_init(const hc_rig_params *p, uint64_t seed, uint32_t master_step, uint32_t master_cpr);
+
+/* Closed-loop tracking for up to n ticks, mirroring sim.closedloop.run_loop: per tick k the
+ * firmware reads y[k] (the encoder after tick k-1), computes v_3m[k], then the rig advances one
+ * period.  Records r[k], y[k] (firmware signals) and v[k] (any array may be NULL).  Stops after
+ * tick k when the new encoder reading is not finite, differs from r_next[k] by more than
+ * divergence_m, or the piston reached an end stop; returns the ticks run, *reason one of HC_EMU_. */
+int64_t hc_emu_track(int64_t n, const double *r_next, double divergence_m,
+                     double *r_m, double *y_m, double *v_m, int32_t *reason);
+
+/* Run n ticks with nothing recorded (real-time chunks); returns the total ticks since init. */
+uint64_t hc_emu_run(uint32_t n);
+
+/* Fault injection: supply pressure factor (1 = nominal). */
+void hc_emu_set_supply_scale(double scale);
+
+const hc_emu_status *hc_emu_status_get(void);
+
+#endif /* HC_EMU_LOOP_H */

@@ -1,0 +1,387 @@
+"""Host emulator, batch mode: the generated firmware closed around the rig model, all in C.
+
+Why: the Python reference loop (sim.tracking.run_case) checks the *design*; this checks the
+*generated code* against the same nonlinear rig, with the firmware reading its inputs through
+its HAL exactly as on the board (encoder counts, master angle counts) and the loop running in C
+(one cffi call per run, no Python per sample).  The two must agree on every Table III metric.
+
+How the firmware is made to run the same experiment as the Python reference:
+  * its cam table is CamReference(profile, rpm).samples and the master turns at a constant
+    whole number of counts per tick (master_cpr = 64 N), so the table is read without
+    interpolation error and r[k] equals CamReference(..., scale).samples[k mod N];
+  * controller and plug-ins are sent as protocol commands before the first tick; the cam
+    scale is the firmware's initial scale (a double constant: the command's float32 is not
+    exact, see case_library);
+  * board constants that only shape *transitions* are set so the run starts in its final
+    configuration, as the Python one does: plug-in fades of one tick; and the board's
+    supervision (3 mm tracking error, encoder jump, timed checks such as the link timeout)
+    is widened or disabled, since the reference has none: its own divergence rule
+    (|e| > 20 mm or an end stop) is applied instead, in C;
+  * the encoder count size is the rig's (encoder_resolution).
+On the first tick (no master advance measured yet) the firmware previews at the table's own
+speed, one point a tick, as the reference does.  With all this the two engines give the same
+numbers (bit for bit on every Table III case of the default suite, seed 0).  The time goes
+into the rig model (about 97 %: ten RK4 sub-steps a tick), not into the firmware.
+
+Built libraries are cached in build/emu/<hash>/ (hash of suite, cam table, configuration,
+target and every source that goes into the build); each Emulator loads a private copy, since the
+firmware's and this loop's state are static.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .native import CSRC, compiler, header_cdef
+
+PROJECT = Path(__file__).resolve().parents[1]
+EMU_C = ["emu_loop.c", "rig.c"]
+EMU_H = ["emu_loop.h", "rig.h"]
+EMU_WARN = ["-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
+DIVERGENCE_M = 0.02                 # sim.closedloop.run_loop's default bound
+MASTER_COUNTS_PER_TICK = 64         # master_cpr = 64 N: 12800 at 600 r/min, the board's encoder
+REASONS = {1: "|error| > 20 mm", 2: "end stop hit", 3: "|error| > 20 mm"}
+_EMU_CDEF = """
+void hc_emu_init(const hc_rig_params *p, uint64_t seed, uint32_t master_step, uint32_t master_cpr);
+int64_t hc_emu_track(int64_t n, const double *r_next, double divergence_m,
+                     double *r_m, double *y_m, double *v_m, int32_t *reason);
+uint64_t hc_emu_run(uint32_t n);
+void hc_emu_set_supply_scale(double scale);
+typedef struct {
+    uint64_t ticks;
+    uint32_t master, master_step, master_cpr;
+    int32_t encoder_counts;
+    double v3m_m;
+    hc_rig_out out;
+} hc_emu_status;
+const hc_emu_status *hc_emu_status_get(void);
+"""
+
+
+def _build_root() -> Path:
+    env = os.environ.get("HYDRACAM_CACHE")
+    root = Path(env) / "emu" if env else PROJECT / "build" / "emu"
+    root.mkdir(parents=True, exist_ok=True)
+    return root
+
+
+def batch_config(encoder_m_per_count: float, n_per_rev: int, scale: float) -> dict:
+    """Firmware configuration for a batch run (see the module docstring for why each entry).
+
+    Keys the firmware generator does not know (older or newer firmware) are left out."""
+    from generator.firmware import DEFAULT_CONFIG
+    cfg = {"encoder_m_per_count": float(encoder_m_per_count),
+           "master_cpr": MASTER_COUNTS_PER_TICK * int(n_per_rev),
+           "init_scale": float(scale), "fade_ticks": 1,
+           "max_tracking_error_m": 1.0, "max_enc_step_counts": 1_000_000_000,
+           # board supervision the reference loop does not have (0 disables a timed check)
+           "link_timeout_s": 0.0, "sat_fault_ms": 0.0, "stuck_ms": 0.0,
+           "soft_limit_m": 0.5, "end_stop_m": 1.0}
+    return {k: v for k, v in cfg.items() if k in DEFAULT_CONFIG}
+
+
+def realtime_config(encoder_m_per_count: float, n_per_rev: int, scale: float = 1.0) -> dict:
+    """Board defaults: fades, slews and fault stops as on the rig; only the sensors are the model's."""
+    return {"encoder_m_per_count": float(encoder_m_per_count),
+            "master_cpr": MASTER_COUNTS_PER_TICK * int(n_per_rev), "init_scale": float(scale)}
+
+
+def _source_digest(h) -> None:
+    from generator import firmware
+    for p in sorted(firmware.TEMPLATE_DIR.glob("*.j2")):
+        h.update(p.name.encode() + b"\0" + p.read_bytes())
+    for name in EMU_C + EMU_H:
+        h.update(name.encode() + b"\0" + (CSRC / name).read_bytes())
+    for mod in ("firmware.py", "fwmodel.py", "protocol.py"):
+        h.update((PROJECT / "generator" / mod).read_bytes())
+
+
+def library_key(model: dict, target: str, config: dict) -> str:
+    h = hashlib.sha256()
+    h.update(json.dumps(model, sort_keys=True).encode())
+    h.update(json.dumps({"target": target, "config": config}, sort_keys=True).encode())
+    _source_digest(h)
+    return h.hexdigest()[:16]
+
+
+@lru_cache(maxsize=32)
+def _built(key: str) -> Path | None:
+    lib = _build_root() / key / "libhc_emu.so"
+    return lib if lib.exists() else None
+
+
+def build_library(model: dict, config: dict, target: str = "host") -> Path:
+    """Render `target` and compile firmware core + rig + emulator HAL into one shared object.
+
+    Cached by library_key; written to a temporary directory and renamed into place, so a
+    parallel build never loads a half-written library."""
+    from generator import firmware
+    if target not in ("host", "generic-f32"):
+        raise InputError(f"the emulator runs host or generic-f32 builds, not {target!r}")
+    key = library_key(model, target, config)
+    hit = _built(key)
+    if hit is not None:
+        return hit
+    root = _build_root()
+    final = root / key
+    tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{key}-"))
+    try:
+        firmware.render(model, target, tmp, config)
+        cc = compiler()
+        objs = []
+        jobs = [(tmp / f, ["-std=c99", "-O2", "-fPIC", *firmware.WARN]) for f in firmware.CORE_C]
+        jobs += [(CSRC / f, EMU_WARN) for f in EMU_C]
+        for src, flags in jobs:
+            obj = tmp / (src.stem + ".o")
+            cmd = [cc, *flags, "-I", str(tmp), "-I", str(CSRC), "-c", str(src), "-o", str(obj)]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise firmware.FirmwareBuildError(f"compiling {src.name} for the emulator failed:\n"
+                                                  f"{proc.stderr.strip()}")
+            objs.append(str(obj))
+        lib = tmp / "libhc_emu.so"
+        proc = subprocess.run([cc, "-shared", *objs, "-o", str(lib), "-lm"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise firmware.FirmwareBuildError(f"linking the emulator failed:\n{proc.stderr.strip()}")
+        (tmp / "model.json").write_text(json.dumps(model, sort_keys=True))
+        try:
+            os.rename(tmp, final)
+        except OSError:                       # built meanwhile by another process: use theirs
+            shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    _built.cache_clear()
+    return final / "libhc_emu.so"
+
+
+def _cdef() -> str:
+    from generator.firmware import _CDEF      # the firmware's own declarations (same layout)
+    return header_cdef(CSRC / "rig.h") + _CDEF.format(real="double") + _EMU_CDEF
+
+
+class Emulator:
+    """One emulated board + rig (a private copy of the library: static C state per instance).
+
+    Typical use: send commands with command(), then track() (batch) or run() chunks (real time)
+    and read_tx() what the board's UART would send."""
+
+    def __init__(self, lib_path, rig_params=None, seed: int = 0, n_per_rev: int = 200):
+        import cffi
+
+        from .rigparams import load_rig
+        self.params = rig_params or load_rig()
+        self.ffi = cffi.FFI()
+        self.ffi.cdef(_cdef())
+        fd, tmp = tempfile.mkstemp(suffix=".so", prefix="hcemu-")
+        os.close(fd)
+        shutil.copyfile(lib_path, tmp)
+        self._tmp = tmp
+        self.lib = self.ffi.dlopen(tmp)
+        self._p = self.ffi.new("hc_rig_params *")
+        fields = {name for name, _ in self.ffi.typeof("hc_rig_params").fields}
+        missing = fields - set(self.params.values)
+        if missing:
+            raise RuntimeError(f"rig schema and C struct disagree: {sorted(missing)}")
+        for name, value in self.params.values.items():
+            setattr(self._p, name, value)
+        code = self.lib.hc_rig_check(self._p)
+        if code != 0:
+            raise InputError(f"rig parameters rejected by the C model (code {code})")
+        self.n_per_rev = int(n_per_rev)
+        self._chunk = self.ffi.new("uint8_t[]", 65536)
+        self.reset(seed)
+
+    def __del__(self):
+        try:
+            os.unlink(self._tmp)
+        except (OSError, AttributeError):
+            pass
+
+    @property
+    def dt(self) -> float:
+        return self.params.dt
+
+    def reset(self, seed: int = 0) -> None:
+        """Firmware hc_init() and a fresh rig at null with this noise seed; master at angle 0."""
+        self.seed = int(seed)
+        self.lib.hc_emu_init(self._p, self.seed & 0xFFFFFFFFFFFFFFFF, MASTER_COUNTS_PER_TICK,
+                             MASTER_COUNTS_PER_TICK * self.n_per_rev)
+
+    def command(self, data: bytes) -> None:
+        """Bytes from the link (framed commands), applied at the next tick."""
+        buf = self.ffi.from_buffer(bytes(data))
+        self.lib.hc_rx_bytes(self.ffi.cast("uint8_t *", buf), len(data))
+
+    def read_tx(self, flush: bool = False, max_bytes: int | None = None) -> bytes:
+        """What the board sends: ACKs, PONGs, full telemetry batches (partial ones too if flush)."""
+        if flush:
+            self.lib.hc_tlm_flush()
+        else:
+            self.lib.hc_background()
+        out = bytearray()
+        limit = max_bytes if max_bytes is not None else 1 << 62
+        while len(out) < limit:
+            n = self.lib.hc_tx_pop(self._chunk, min(65536, limit - len(out)))
+            if n == 0:
+                break
+            out += self.ffi.buffer(self._chunk, n)[:]
+        return bytes(out)
+
+    def run(self, n: int) -> int:
+        """n ticks, nothing recorded; returns the ticks since reset."""
+        return int(self.lib.hc_emu_run(int(n)))
+
+    def track(self, r_next: np.ndarray, divergence_m: float = DIVERGENCE_M) -> dict:
+        """len(r_next) ticks of closed-loop tracking in one C call (see hc_emu_track)."""
+        rn = np.ascontiguousarray(r_next, dtype=np.float64)
+        n = rn.size
+        r, y, v = np.zeros(n), np.zeros(n), np.zeros(n)
+        reason = self.ffi.new("int32_t *")
+        dp = lambda a: self.ffi.cast("double *", self.ffi.from_buffer(a))
+        done = int(self.lib.hc_emu_track(n, dp(rn), float(divergence_m), dp(r), dp(y), dp(v), reason))
+        return {"r_m": r[:done], "y_m": y[:done], "v_m": v[:done], "ticks": done, "reason": int(reason[0])}
+
+    def set_supply_scale(self, scale: float) -> None:
+        self.lib.hc_emu_set_supply_scale(float(scale))
+
+    def signals(self) -> dict:
+        s = self.lib.hc_signals()
+        return {k: getattr(s, k) for k, _ in self.ffi.typeof("hc_signals_t").fields}
+
+    def link_stats(self) -> dict:
+        s = self.lib.hc_link_stats()
+        return {k: getattr(s, k) for k, _ in self.ffi.typeof("hc_link_stats_t").fields}
+
+    def rig_out(self) -> dict:
+        o = self.lib.hc_emu_status_get().out
+        return {k: getattr(o, k) for k, _ in self.ffi.typeof("hc_rig_out").fields}
+
+    @property
+    def ticks(self) -> int:
+        return int(self.lib.hc_emu_status_get().ticks)
+
+
+# --- the suite as firmware ----------------------------------------------------------------------
+def _suite_for_n(suite: dict, n: int) -> dict:
+    """The suite with every controller's plug-ins made for N samples a revolution, exactly as the
+    Python reference gets them (sim.controllers.plugin_designs: stored if made for N)."""
+    from generator.plugins import PluginDesign
+
+    from .controllers import plugin_designs
+    ctrls = {}
+    for name, entry in suite["controllers"].items():
+        stored = entry.get("plugins")
+        if stored and stored["rc"]["n"] == n:
+            ctrls[name] = entry
+            continue
+        rc, ff = plugin_designs(entry, n)
+        ctrls[name] = {**entry, "plugins": PluginDesign(rc, "", 0.0, ff, 0.0).to_json()}
+    return {**suite, "controllers": ctrls}
+
+
+def controller_names(suite: dict) -> list[str]:
+    """The order of controllers in the emulator's firmware (index = set_controller argument)."""
+    return sorted(suite["controllers"])
+
+
+def firmware_model(suite: dict, table_m: np.ndarray, names=None) -> dict:
+    from generator.fwmodel import build_firmware_model
+    n = int(np.asarray(table_m).size)
+    suite_n = _suite_for_n(suite, n)
+    return build_firmware_model(suite_n, list(names or controller_names(suite)), table_m,
+                                suite_hash=str(suite.get("content_hash", "unhashed")))
+
+
+def _cam_table(cam_profile_m, rpm: float) -> np.ndarray:
+    from generator.cam import CamReference
+    return np.array(CamReference(cam_profile_m, rpm=rpm).samples)
+
+
+def case_library(suite: dict, cam_profile_m, rpm: float, rig_params, scale: float = 1.0,
+                 realtime: bool = False, names=None) -> tuple[Path, dict]:
+    """(library path, firmware model) for this suite, cam, scale and rig sensor (cached build).
+
+    The batch scale is a build constant, not a set_cam_scale command: the command carries a
+    float32, and 0.1 as float32 differs from the reference's 0.1 by 1.5e-8, enough for the
+    quantised, learning loop to drift apart in the run-to-run (std) metrics."""
+    table = _cam_table(cam_profile_m, rpm)
+    model = firmware_model(suite, table, names)
+    res = rig_params.values["encoder_resolution"]
+    cfg = (realtime_config if realtime else batch_config)(res, table.size, scale)
+    return build_library(model, cfg), model
+
+
+def configure(emu: Emulator, index: int, plugins, seq0: int = 1) -> None:
+    """Send controller and plug-in commands (before the first tick); raise if any is rejected."""
+    from generator import protocol as pr
+    frames = (pr.encode_set_controller(seq0, index)
+              + pr.encode_set_plugins(seq0 + 1, "rc" in plugins, "ff" in plugins))
+    emu.command(frames)
+    acks = [f.values for f in pr.FrameDecoder().feed(emu.read_tx()) if f.name == "ack"]
+    if len(acks) != 2 or any(a["result"] != pr.RESULT["ACCEPTED"] for a in acks):
+        raise InputError(f"the emulated board rejected the run's configuration: {acks}")
+
+
+def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None) -> dict:
+    """sim.tracking.run_case, with the generated firmware in C instead of the Python controller.
+
+    Returns the same {"metrics", "unstable", "reason", "error_m"} plus "engine" ("c", or
+    "python" for the baseline RC0, which the firmware does not carry) and the run's simulated
+    and wall-clock seconds ("sim_s", "wall_s")."""
+    from generator.cam import CamReference
+    from generator.metrics import PAPER_CYCLES, tracking_metrics
+
+    from .controllers import PLUGIN_NAMES
+    from .rigparams import load_rig
+    from .tracking import BASELINE, run_case
+
+    if case.controller == BASELINE:
+        t0 = time.perf_counter()
+        out = run_case(suite, case, rig_params, cam_profile_m)
+        return {**out, "engine": "python", "sim_s": None, "wall_s": time.perf_counter() - t0}
+    if case.controller not in suite["controllers"]:
+        raise InputError(f"controller {case.controller!r} not in the suite "
+                         f"(has {', '.join(controller_names(suite))}, and {BASELINE})")
+    plugins = tuple(case.plugins)
+    if "fb" not in plugins or any(p not in PLUGIN_NAMES for p in plugins):
+        raise InputError(f"plug-ins must be drawn from {','.join(PLUGIN_NAMES)} and include fb, got {plugins}")
+    params = rig_params or load_rig()
+    ref = CamReference(cam_profile_m, rpm=case.rpm, scale=case.scale)
+    lib, model = case_library(suite, cam_profile_m, case.rpm, params, case.scale)
+    names = [c["name"] for c in model["controllers"]]
+    emu = Emulator(lib, params, seed=case.seed, n_per_rev=ref.n)
+    configure(emu, names.index(case.controller), plugins)
+
+    n = ref.n
+    total = (case.settle_cycles + PAPER_CYCLES) * n
+    preview = model["controllers"][names.index(case.controller)]["ff"]["p"] if "ff" in plugins else 0
+    ref_full = np.resize(np.asarray(ref.samples, float), total + preview)
+    r_next = ref_full[np.minimum(np.arange(1, total + 1), ref_full.size - 1)]
+    t0 = time.perf_counter()
+    rec = emu.track(r_next)
+    wall = time.perf_counter() - t0
+    out = {"engine": "c", "sim_s": rec["ticks"] * emu.dt, "wall_s": wall}
+    err = rec["r_m"] - rec["y_m"]
+    if rec["reason"]:
+        k = rec["ticks"] - 1
+        return {"metrics": {}, "unstable": True, "error_m": None,
+                "reason": f"diverged at t = {k * emu.dt:.3f} s ({REASONS[rec['reason']]})", **out}
+    # the reference loop's second verdict (sim.closedloop.run_loop): error still growing at the end
+    tail, head = np.abs(err)[-total // 4:], np.abs(err)[total // 2: total // 2 + total // 4]
+    if tail.size and head.size and np.max(tail) > 5 * max(np.max(head), 20e-6):
+        return {"metrics": {}, "unstable": True, "error_m": None,
+                "reason": "error growing at the end of the run", **out}
+    last = err[-PAPER_CYCLES * n:]
+    return {"metrics": tracking_metrics(last, n, PAPER_CYCLES), "unstable": False, "reason": "",
+            "error_m": last, **out}

@@ -1,0 +1,394 @@
+"""Real-time host emulator: the generated firmware and the rig, paced to the wall clock at 2 kHz,
+behind a pseudo-terminal or a loopback TCP socket that carries exactly the board's UART bytes.
+
+Programmatic use (tests, the supervisor)::
+
+    from generator.suite import load_suite
+    from sim.realtime import RealtimeEmulator
+
+    emu = RealtimeEmulator(load_suite("build/suite.json"))          # port="pty" (default)
+    emu.start()                       # builds (cached), starts the tick thread; returns at once
+    print(emu.port_path)              # e.g. /dev/pts/7  -> serial.Serial(emu.port_path, 921600)
+    ...                               # talk to it with pyserial + generator.protocol.FrameDecoder
+    print(emu.stats())                # ticks, late_ticks, worst_lag_s, bytes out/in/dropped, ...
+    emu.stop()                        # or: with RealtimeEmulator(...) as emu: ...
+
+    RealtimeEmulator(suite, port="socket://127.0.0.1:0")   # TCP; port_path says the port chosen;
+                                       # open it with serial.serial_for_url(emu.port_path)
+
+What the client sees is the board: telemetry, ACK and PONG frames from hc_tx_pop(), and every
+byte it writes goes to hc_rx_bytes() (commands are applied at the next tick).  Controllers are
+the suite's, sorted by name (set_controller index = position in `emu.controllers`).
+
+Pacing: a thread runs the ticks that are due (in C, one call a chunk of about chunk_s), then
+sleeps until the next chunk.  A tick is *late* when it runs more than late_tolerance_s after its
+due time; stats() reports the count and the worst lag.  Telemetry is decimated to fit the baud
+rate (the firmware's own decimation, so every telemetry frame carries it in its `decimation`
+field) and the output is paced to baud/10 bytes a second; what a client does not read in time
+is dropped, as a UART with nobody listening would (counted in bytes_dropped).  Clients may come
+and go: the rig and firmware keep running; a new TCP connection replaces the old one.
+"""
+from __future__ import annotations
+
+import errno
+import math
+import os
+import socket
+import termios
+import threading
+import time
+import tty
+from dataclasses import dataclass, field
+
+from .errors import InputError
+
+DEFAULT_BAUD = 921_600
+LINK_LOAD = 0.8                     # fraction of the link that telemetry may use
+
+
+def telemetry_bytes_per_sample() -> float:
+    """Wire bytes of one telemetry record in full batches (header, CRC, COBS, delimiters)."""
+    from generator import protocol as pr
+    msg = pr.BY_NAME["telemetry"]
+    body = pr.HEADER_LEN + msg.fixed_len + msg.max_records * msg.record_len + pr.CRC_LEN
+    wire = body + body // 254 + 1 + 2
+    return wire / msg.max_records
+
+
+def decimation_for_baud(baud: float, fs_hz: float = 2000.0) -> int:
+    """Smallest decimation whose telemetry fits LINK_LOAD of the link (10 bits a byte)."""
+    if not (isinstance(baud, (int, float)) and math.isfinite(baud) and baud > 0):
+        raise InputError(f"--baud must be a positive number, got {baud!r}")
+    need = fs_hz * telemetry_bytes_per_sample() / (LINK_LOAD * baud / 10.0)
+    dec = max(1, math.ceil(need - 1e-9))
+    if dec > 200:
+        raise InputError(f"baud {baud:g} is too slow for telemetry even at decimation 200")
+    return dec
+
+
+def parse_port(port: str | None) -> tuple[str, object]:
+    """("pty", None) | ("pty", symlink path) | ("tcp", (host, port)); only loopback TCP."""
+    if port is None or port == "pty":
+        return "pty", None
+    if port.startswith("socket://"):
+        rest = port[len("socket://"):]
+        host, sep, num = rest.rpartition(":")
+        if not sep or not num.isdigit():
+            raise InputError(f"--port {port!r}: expected socket://HOST:PORT")
+        host = host.strip("[]") or "127.0.0.1"
+        if host not in ("127.0.0.1", "localhost", "::1"):
+            raise InputError(f"--port {port!r}: the emulator listens on loopback only (127.0.0.1)")
+        return "tcp", (host, int(num))
+    if "://" in port:
+        raise InputError(f"--port {port!r}: give a path for a pty link, or socket://127.0.0.1:PORT")
+    return "pty", port
+
+
+class _PtyPort:
+    """Master side of a pty; the slave (what clients open) stays open here so that a client
+    closing it does not end the link.  Raw mode: no echo, no newline translation."""
+
+    def __init__(self, link: str | None):
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self.slave)
+        self.link = None
+        if link:
+            if os.path.lexists(link):
+                if not os.path.islink(link):
+                    raise InputError(f"--port {link}: exists and is not a symlink; will not replace it")
+                os.unlink(link)
+            os.symlink(self.path, link)
+            self.link = link
+
+    @property
+    def name(self) -> str:
+        return self.link or self.path
+
+    def poll(self) -> None:
+        pass
+
+    def read(self) -> bytes:
+        try:
+            return os.read(self.master, 65536)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError as exc:              # EIO: no slave open (cannot happen while we hold it)
+            if exc.errno == errno.EIO:
+                return b""
+            raise
+
+    def write(self, data: bytes) -> int | None:
+        """Bytes accepted, or None when the client is not reading (buffer full)."""
+        try:
+            return os.write(self.master, data)
+        except (BlockingIOError, InterruptedError):
+            return None
+
+    def discard_backlog(self) -> None:
+        termios.tcflush(self.slave, termios.TCIFLUSH)     # stale bytes a late client would read
+
+    def close(self) -> None:
+        for fd in (self.master, self.slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        if self.link and os.path.islink(self.link):
+            os.unlink(self.link)
+
+
+class _TcpPort:
+    """A loopback listening socket; one client at a time (a new one replaces the old)."""
+
+    def __init__(self, host: str, port: int):
+        fam = socket.AF_INET6 if ":" in host else socket.AF_INET
+        self.srv = socket.socket(fam, socket.SOCK_STREAM)
+        self.srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self.srv.bind((host, port))
+        except OSError as exc:
+            self.srv.close()
+            raise InputError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
+        self.srv.listen(1)
+        self.srv.setblocking(False)
+        self.host, self.port = host, self.srv.getsockname()[1]
+        self.client: socket.socket | None = None
+        self.connections = 0
+
+    @property
+    def name(self) -> str:
+        return f"socket://{self.host}:{self.port}"
+
+    def poll(self) -> None:
+        try:
+            conn, _ = self.srv.accept()
+        except (BlockingIOError, InterruptedError):
+            return
+        if self.client is not None:
+            self.client.close()
+        conn.setblocking(False)
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.client = conn
+        self.connections += 1
+
+    def _drop_client(self) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+
+    def read(self) -> bytes:
+        if self.client is None:
+            return b""
+        try:
+            data = self.client.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError:
+            self._drop_client()
+            return b""
+        if not data:
+            self._drop_client()
+        return data
+
+    def write(self, data: bytes) -> int | None:
+        if self.client is None:
+            return None
+        try:
+            return self.client.send(data)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:
+            self._drop_client()
+            return None
+
+    def discard_backlog(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self._drop_client()
+        self.srv.close()
+
+
+@dataclass
+class RealtimeStats:
+    ticks: int = 0
+    late_ticks: int = 0
+    worst_lag_s: float = 0.0
+    chunks: int = 0
+    bytes_out: int = 0
+    bytes_in: int = 0
+    bytes_dropped: int = 0
+    running_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+class RealtimeEmulator:
+    """The emulated board + rig in real time.  Thread-safe start()/stop(); see the module doc."""
+
+    def __init__(self, suite: dict, controllers=None, rig_params=None, cam_profile_m=None,
+                 rpm: float = 600.0, scale: float = 1.0, port: str | None = "pty",
+                 baud: float = DEFAULT_BAUD, seed: int = 0, controller: str | None = None,
+                 chunk_s: float = 0.005, late_tolerance_s: float = 0.010):
+        from .rigparams import load_rig
+        self.suite = suite
+        self.rig_params = rig_params or load_rig()
+        self.cam_profile_m, self.rpm, self.scale = cam_profile_m, float(rpm), float(scale)
+        self.controllers = sorted(controllers or suite["controllers"])
+        unknown = [c for c in self.controllers if c not in suite["controllers"]]
+        if unknown:
+            raise InputError(f"controllers {', '.join(unknown)} not in the suite "
+                             f"(has {', '.join(sorted(suite['controllers']))})")
+        if controller is not None and controller not in self.controllers:
+            raise InputError(f"initial controller {controller!r} is not among {', '.join(self.controllers)}")
+        self.initial_controller = controller
+        self.port_spec = parse_port(port)
+        self.baud = float(baud)
+        self.decimation = decimation_for_baud(self.baud)
+        self.seed = int(seed)
+        if not 0.0005 <= chunk_s <= 0.1:
+            raise InputError(f"chunk_s must be within 0.5 ms .. 100 ms, got {chunk_s}")
+        self.chunk_s, self.late_tolerance_s = float(chunk_s), float(late_tolerance_s)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+        self._stats = RealtimeStats()
+        self._port = None
+        self._emu = None
+        self.error: BaseException | None = None
+
+    # --- lifecycle ------------------------------------------------------------------------------
+    def _build(self):
+        from . import emulator as em
+        from generator.firmware import DEFAULT_CONFIG
+        table = em._cam_table(self.cam_profile_m, self.rpm)
+        model = em.firmware_model(self.suite, table, self.controllers)
+        cfg = em.realtime_config(self.rig_params.values["encoder_resolution"], table.size, self.scale)
+        if "init_decimation" in DEFAULT_CONFIG:
+            cfg["init_decimation"] = self.decimation
+        lib = em.build_library(model, cfg)
+        emu = em.Emulator(lib, self.rig_params, seed=self.seed, n_per_rev=table.size)
+        if self.initial_controller is not None:
+            from generator import protocol as pr
+            # before the first tick: a plain select.  seq 0xFF, so that a client's first command
+            # (which the board would de-duplicate against the last one) is unlikely to collide
+            emu.command(pr.encode_set_controller(0xFF, self.controllers.index(self.initial_controller)))
+            emu.read_tx()                                    # its ACK is not the client's
+        return emu
+
+    def start(self) -> "RealtimeEmulator":
+        if self._thread is not None:
+            raise RuntimeError("already started")
+        self._emu = self._build()
+        kind, arg = self.port_spec
+        self._port = _PtyPort(arg) if kind == "pty" else _TcpPort(*arg)
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="hydracam-realtime", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+        if self._port is not None:
+            self._port.close()
+            self._port = None
+
+    def __enter__(self) -> "RealtimeEmulator":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    @property
+    def port_path(self) -> str:
+        """What a client opens: a /dev/pts path (or the symlink asked for) or socket://HOST:PORT."""
+        if self._port is None:
+            raise RuntimeError("not started")
+        return self._port.name
+
+    def stats(self) -> dict:
+        with self._lock:
+            s = self._stats
+            out = {"ticks": s.ticks, "sim_s": s.ticks * self.rig_params.dt, "late_ticks": s.late_ticks,
+                   "worst_lag_s": s.worst_lag_s, "chunks": s.chunks, "bytes_out": s.bytes_out,
+                   "bytes_in": s.bytes_in, "bytes_dropped": s.bytes_dropped, "running_s": s.running_s,
+                   "decimation": self.decimation, "baud": self.baud, **s.extra}
+        return out
+
+    # --- the tick thread ------------------------------------------------------------------------
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except BaseException as exc:           # reported by stats()/error; the thread ends
+            self.error = exc
+            with self._lock:
+                self._stats.extra["error"] = f"{type(exc).__name__}: {exc}"
+
+    def _loop(self) -> None:
+        emu, port, dt = self._emu, self._port, self.rig_params.dt
+        chunk_ticks = max(1, int(round(self.chunk_s / dt)))
+        max_catchup = int(round(1.0 / dt))               # never more than 1 s of ticks in one call
+        byte_rate = self.baud / 10.0
+        pending = bytearray()
+        credit = 0.0
+        done = 0
+        t0 = time.monotonic()
+        t_last = t0
+        while not self._stop.is_set():
+            now = time.monotonic()
+            due = int((now - t0) / dt)
+            todo = due - done
+            if todo > 0:
+                lag = now - (t0 + done * dt)             # lateness of the oldest pending tick
+                late = min(due, math.ceil((now - t0 - self.late_tolerance_s) / dt)) - done
+                port.poll()
+                rx = port.read()
+                if rx:
+                    emu.command(rx)
+                n_run = min(todo, max_catchup)
+                emu.run(n_run)
+                done += n_run
+                if n_run < todo:                         # hopelessly behind: skip ahead, say so
+                    t0 += (todo - n_run) * dt
+                # the link: at most baud/10 bytes a second leave the board
+                credit = min(credit + (now - t_last) * byte_rate, 4 * chunk_ticks * dt * byte_rate + 512)
+                t_last = now
+                room = max(0, int(credit) - len(pending))
+                if room:
+                    pending += emu.read_tx(max_bytes=room)
+                written = dropped = 0
+                if pending:
+                    n = port.write(bytes(pending))
+                    if n is None:
+                        # nobody reading (no client, or its buffer is full): as a UART, the bytes
+                        # are gone; so is the board's backlog, and a client that comes later
+                        # starts with fresh frames
+                        dropped = len(pending) + len(emu.read_tx())
+                        pending.clear()
+                        port.discard_backlog()
+                    else:
+                        written = n
+                        credit -= n
+                        del pending[:n]
+                with self._lock:
+                    s = self._stats
+                    s.ticks = emu.ticks
+                    s.chunks += 1
+                    s.worst_lag_s = max(s.worst_lag_s, lag)
+                    s.late_ticks += max(0, late)
+                    s.bytes_in += len(rx)
+                    s.bytes_out += written
+                    s.bytes_dropped += dropped
+                    s.running_s = now - t0
+            next_t = t0 + (done + chunk_ticks) * dt
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                self._stop.wait(delay)

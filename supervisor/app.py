@@ -1,0 +1,282 @@
+"""The operator's screen: plots, status, cycle figures, commands; live or from a recording.
+
+Why this shape: a link worker thread (`Session.run`) owns the port and the decoder and writes a
+shared `TelemetryState`; the screen reads a snapshot on a 15 Hz timer, so it refreshes at the same
+pace whatever the telemetry rate and cannot fall behind.  Every command goes through
+`safety` (refused with a reason) and the `CommandDesk` (pending -> acknowledged / rejected /
+timeout).  The same app plays a recording: only the link differs, and commands are refused.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+from textual.app import App, ComposeResult, SystemCommand
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical
+from textual.screen import ModalScreen
+from textual.widgets import Footer, Header, Input, Label, Static
+
+from generator import protocol
+
+from . import panels, safety
+from .commands import CommandDesk
+from .plot import BraillePlot
+from .recording import Recorder
+from .session import Session
+
+REFRESH_HZ = 10                     # 10-20 Hz asked; 10 leaves the most CPU to the link
+DT_S = 0.0005
+HISTORY_CYCLES = 5
+SCALE_STEP = 0.1
+
+
+class ScaleScreen(ModalScreen):
+    """Ask for a cam scale; the answer (text) goes back to the app, which checks it."""
+
+    DEFAULT_CSS = "ScaleScreen { align: center middle; } #box { width: 50; height: 7; border: thick $accent; background: $surface; padding: 0 1; }"
+    BINDINGS = [Binding("escape", "dismiss(None)", "cancel")]
+
+    def compose(self) -> ComposeResult:
+        with Vertical(id="box"):
+            yield Label("cam scale, in (0, 1]  (Enter to send, Esc to cancel)")
+            yield Input(placeholder="0.5", id="scale")
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        self.dismiss(event.value)
+
+
+class SupervisorApp(App):
+    TITLE = "hydracam supervise"
+    CSS = """
+    #plots { width: 2fr; }
+    #side { width: 58; min-width: 40; }
+    #side Static { padding: 0 1; }
+    #status { height: auto; }
+    #board { height: auto; border-top: solid $primary; }
+    #metrics { height: auto; border-top: solid $primary; }
+    #commands { height: 1fr; border-top: solid $primary; }
+    """
+    BINDINGS = [
+        *[Binding(k.lower(), f"controller('{k}')", k, show=(k == "A"), tooltip=f"switch to controller {k}")
+          for k in safety.CONTROLLER_LETTERS],
+        Binding("r", "toggle_plugin('RC')", "repetitive"),
+        Binding("z", "toggle_plugin('FF')", "feedforward"),
+        Binding("minus", f"scale_step({-SCALE_STEP})", "scale-"),
+        Binding("plus,equals_sign", f"scale_step({SCALE_STEP})", "scale+"),
+        Binding("k", "ask_scale", "scale…"),
+        Binding("s", "stop", "stop"),
+        Binding("x", "clear_fault", "clear fault"),
+        Binding("w", "record", "record"),
+        Binding("space", "pause", "pause view"),
+        Binding("q", "quit", "quit"),
+    ]
+
+    def __init__(self, link, *, suite_names: list[str] | None = None, suite_hash: str | None = None,
+                 settings: dict | None = None, record_dir="recordings", on_exit=None):
+        super().__init__()
+        self.link = link
+        self.suite_names = suite_names
+        self.suite_hash = suite_hash
+        self.settings = dict(settings or {})
+        self.record_dir = Path(record_dir)
+        self.session = Session(link, desk=CommandDesk())
+        self.paused = False
+        self.refreshes = 0
+        self._shown: dict[str, str] = {}
+        self._stop = threading.Event()
+        self._on_exit = on_exit
+        self._want_plugins: tuple[float, int] | None = None    # (time, flags) of the last request
+        self._want_scale: tuple[float, float] | None = None
+        self.sub_title = link.name
+
+    # --- layout --------------------------------------------------------------------------
+    def compose(self) -> ComposeResult:
+        yield Header()
+        with Horizontal():
+            with Vertical(id="plots"):
+                yield BraillePlot("reference & position, last cycles", "mm", id="track")
+                yield BraillePlot("tracking error, last cycles", "um", id="error")
+                yield BraillePlot("error: this cycle vs previous", "um", id="cycle")
+            with Vertical(id="side"):
+                yield Static(id="status")
+                yield Static(id="board")
+                yield Static(id="metrics")
+                yield Static(id="commands")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        # held, not queried: a modal screen on top must not hide them from the refresh
+        self._w = {k: self.query_one(f"#{k}") for k in ("status", "board", "metrics", "commands",
+                                                        "track", "error", "cycle")}
+        self.run_worker(self._io, thread=True, exclusive=True, name="link", group="link")
+        self.set_interval(1 / REFRESH_HZ, self.refresh_view)
+
+    def _io(self) -> None:
+        self.session.run(self._stop)
+
+    def on_unmount(self) -> None:
+        self._stop.set()
+
+    async def action_quit(self) -> None:
+        self._stop.set()
+        self.exit()
+
+    # --- refresh (UI thread, REFRESH_HZ) --------------------------------------------------
+    def refresh_view(self) -> None:
+        s = self.session.state.snapshot()
+        self.refreshes += 1
+        now = time.monotonic()
+        self._panel("status", panels.link_text(s, now))
+        self._panel("board", panels.board_text(s, self.suite_names, self.suite_hash))
+        self._panel("metrics", panels.metrics_text(s))
+        self._panel("commands", panels.commands_text(self.session.desk.lines()))
+        if not self.paused:
+            self._plots(s)
+
+    def _panel(self, key: str, text) -> None:
+        # an update re-lays out the side column: skip it when nothing visible changed
+        if self._shown.get(key) != text.plain:
+            self._shown[key] = text.plain
+            self._w[key].update(text)
+
+    def _plots(self, s) -> None:
+        n = s.cycle_n or 200
+        window = HISTORY_CYCLES * n * max(s.board.decimation, 1)
+        msg = "" if s.link.connected or s.link.read_only else "LINK LOST"
+        if s.index.size:
+            last = int(s.index[-1])
+            keep = s.index > last - window
+            x = (s.index[keep] - last) * DT_S
+            ref, pos, err = s.ref[keep], s.pos[keep], s.err[keep]
+        else:
+            x = ref = pos = err = np.zeros(0)
+        xr = (-window * DT_S, 0.0)
+        self._w["track"].set_series(
+            [(x, ref * 1e3, "yellow", "reference r"), (x, pos * 1e3, "cyan", "position y")], xr, message=msg)
+        self._w["error"].set_series([(x, err * 1e6, "red", "e = r - y")], xr, message=msg)
+        cur = s.current * 1e6
+        series = []
+        if s.previous is not None:
+            series.append((np.arange(s.previous.size), s.previous * 1e6, "grey62", "previous cycle"))
+        series.append((np.arange(cur.size), cur, "bright_red", "this cycle"))
+        self._w["cycle"].set_series(series, (0, max(n - 1, 1)), message=msg)
+
+    # --- commands ------------------------------------------------------------------------
+    def _snap(self):
+        return self.session.state.snapshot(samples=1)
+
+    def _refused(self, label: str, reason: str) -> None:
+        self.session.desk.refuse(label, reason)
+        self.notify(f"{label} refused: {reason}", severity="warning", timeout=4)
+
+    def action_controller(self, name: str) -> None:
+        s = self._snap()
+        label = f"controller {name}"
+        why, idx = safety.check_controller(name, s.board, s.link, self.suite_names)
+        if why:
+            return self._refused(label, why)
+        if idx == s.board.controller:
+            return self._refused(label, f"{name} is already active")
+        self.session.desk.file(label, protocol.encode_set_controller, idx)
+
+    def _plugins_now(self, s) -> int:
+        if self._want_plugins and time.monotonic() - self._want_plugins[0] < 1.0:
+            return self._want_plugins[1]
+        return s.board.plugins
+
+    def action_toggle_plugin(self, which: str) -> None:
+        s = self._snap()
+        name = {"RC": "repetitive", "FF": "feedforward"}[which]
+        flags = self._plugins_now(s) ^ protocol.PLUGIN_BITS[which]
+        on = bool(flags & protocol.PLUGIN_BITS[which])
+        label = f"{name} {'on' if on else 'off'}"
+        why = safety.link_refusal(s.link)
+        if why:
+            return self._refused(label, why)
+        self._want_plugins = (time.monotonic(), flags)
+        self.session.desk.file(label, protocol.encode_set_plugins, bool(flags & 1), bool(flags & 2))
+
+    def set_scale(self, scale) -> None:
+        s = self._snap()
+        try:
+            value = float(scale)
+        except (TypeError, ValueError):
+            return self._refused(f"cam scale {scale!r}", "not a number")
+        label = f"cam scale {value:g}"
+        why = safety.check_scale(value, s.link)
+        if why:
+            return self._refused(label, why)
+        self._want_scale = (time.monotonic(), value)
+        self.session.desk.file(label, protocol.encode_set_cam_scale, value)
+
+    def action_scale_step(self, step: float) -> None:
+        s = self._snap()
+        base = self._want_scale[1] if self._want_scale else (s.board.cam_scale or 0.0)
+        self.set_scale(round(base + step, 3))
+
+    def action_ask_scale(self) -> None:
+        self.push_screen(ScaleScreen(), lambda v: None if v is None else self.set_scale(v))
+
+    def action_stop(self) -> None:
+        why = safety.link_refusal(self._snap().link)
+        if why:
+            return self._refused("stop", why)
+        self.session.desk.file("stop (ramp to hold)", protocol.encode_stop)
+
+    def action_clear_fault(self) -> None:
+        why = safety.link_refusal(self._snap().link)
+        if why:
+            return self._refused("clear fault", why)
+        self.session.desk.file("clear fault", protocol.encode_clear_fault, 0xFF)
+
+    def action_pause(self) -> None:
+        self.paused = not self.paused
+        self.notify("view paused (data and recording continue)" if self.paused else "view live", timeout=2)
+
+    def action_record(self) -> None:
+        sess = self.session
+        if sess.recorder is not None:
+            rec = sess.recorder
+            sess.set_recorder(None)
+            self.notify(f"recording stopped: {rec.path} ({rec.bytes} bytes)", timeout=5)
+            return
+        if self.link.read_only:
+            return self._refused("record", "this is a replay: the recording already exists")
+        s = self._snap()
+        path = self.record_dir / datetime.now().strftime("hydracam-%Y%m%d-%H%M%S.hcrec")
+        names = safety.controller_names(s.board, self.suite_names)
+        header = {"suite_hash": self.suite_hash, "controllers": names, "source": self.link.name,
+                  "board_suite_hash32": s.board.suite_hash32, "dt_s": DT_S,
+                  "decimation": s.board.decimation, "cam_scale": s.board.cam_scale,
+                  "master_speed_rps": s.board.master_speed_rps, "settings": self.settings}
+        try:
+            rec = Recorder(path, header)
+        except OSError as exc:
+            return self._refused("record", f"cannot write {path}: {exc.strerror or exc}")
+        sess.set_recorder(rec)
+        self.notify(f"recording to {path}", timeout=4)
+
+    # --- command palette -----------------------------------------------------------------
+    def get_system_commands(self, screen):
+        yield from super().get_system_commands(screen)
+        names = safety.controller_names(self._snap().board, self.suite_names) or list(safety.CONTROLLER_LETTERS)
+        for n in safety.CONTROLLER_LETTERS:
+            note = "" if n in names else " (not generated: will be refused)"
+            yield SystemCommand(f"Switch to controller {n}", f"bumpless switch to feedback controller {n}{note}",
+                                lambda n=n: self.action_controller(n))
+        yield SystemCommand("Toggle repetitive plug-in", "fade the repetitive controller in or out",
+                            lambda: self.action_toggle_plugin("RC"))
+        yield SystemCommand("Toggle feedforward plug-in", "fade the ZPETC feedforward in or out",
+                            lambda: self.action_toggle_plugin("FF"))
+        for v in (0.25, 0.5, 0.75, 1.0):
+            yield SystemCommand(f"Cam scale {v:g}", "rate-limited change of the cam scale",
+                                lambda v=v: self.set_scale(v))
+        yield SystemCommand("Cam scale…", "type a cam scale in (0, 1]", self.action_ask_scale)
+        yield SystemCommand("Stop (ramp to hold)", "ramp to the safe hold and stay there", self.action_stop)
+        yield SystemCommand("Clear fault", "clear latched faults (does not resume)", self.action_clear_fault)
+        yield SystemCommand("Start/stop recording", "raw telemetry to recordings/", self.action_record)
+        yield SystemCommand("Pause/resume view", "freeze the plots; data and recording continue", self.action_pause)

@@ -1,0 +1,97 @@
+"""Per-cycle tracking figures, as the cam turns: Table III's max, RMS and cycle-to-cycle.
+
+Why a separate accumulator: the paper's figures are defined over whole cycles (generator.metrics),
+but the supervisor sees samples arrive a batch at a time and must update the figures at the end of
+every cycle without re-slicing a history.  Cycles are located by the board's sample index (u32,
+never wraps in a session) modulo the ticks per revolution, so they stay aligned across gaps and
+across a reconnect; a cycle with missing samples is shown but kept out of the figures.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from generator.metrics import PAPER_CYCLES, per_cycle
+
+DT_S = 0.0005                      # the firmware's tick (generator.fwmodel.DT_S)
+
+
+class CycleTracker:
+    """Feed (sample index, error) batches; read `figures` and the last two whole cycles."""
+
+    def __init__(self, n_cycles: int = PAPER_CYCLES, dt_s: float = DT_S):
+        self.n_cycles = n_cycles
+        self.dt_s = dt_s
+        self.ticks = 0             # ticks per revolution (0 = master not turning)
+        self.decimation = 1
+        self._cycle = None         # index of the current cycle
+        self._cur = np.zeros(0)
+        self.done: deque = deque(maxlen=n_cycles)     # whole cycles (arrays of error, m)
+        self.last_whole: np.ndarray | None = None
+        self.prev_whole: np.ndarray | None = None
+        self.partial_cycles = 0    # cycles dropped because samples were missing
+        self.figures: dict | None = None
+        self.completed = 0
+
+    @property
+    def n(self) -> int:
+        return max(self.ticks // self.decimation, 0)
+
+    def _reset(self, ticks: int, decimation: int) -> None:
+        self.ticks, self.decimation = ticks, decimation
+        self._cycle = None
+        self.done.clear()
+        self.last_whole = self.prev_whole = None
+        self.figures = None
+
+    def feed(self, index: np.ndarray, err: np.ndarray, speed_rps: float, decimation: int) -> None:
+        ticks = int(round(1.0 / (abs(speed_rps) * self.dt_s))) if abs(speed_rps) > 0.05 else 0
+        decimation = max(int(decimation), 1)
+        if ticks < 16 * decimation:
+            if self.ticks:
+                self._reset(0, decimation)
+            return
+        if abs(ticks - self.ticks) > max(2, self.ticks // 100) or decimation != self.decimation:
+            self._reset(ticks, decimation)
+        cyc = index // self.ticks
+        pos = (index % self.ticks) // self.decimation
+        n = self.n
+        for c in np.unique(cyc):
+            if self._cycle is None or c != self._cycle:
+                if self._cycle is not None and c > self._cycle:
+                    self._close()
+                self._cycle = int(c)
+                self._cur = np.full(n, np.nan)
+            sel = cyc == c
+            p = pos[sel]
+            ok = p < n
+            self._cur[p[ok]] = err[sel][ok]
+
+    def _close(self) -> None:
+        cur = self._cur
+        if np.isnan(cur).any():
+            self.partial_cycles += 1
+            return
+        self.prev_whole, self.last_whole = self.last_whole, cur
+        self.done.append(cur)
+        self.completed += 1
+        self.figures = cycle_figures(list(self.done))
+
+    def current(self) -> np.ndarray:
+        """The cycle in progress (NaN where not yet seen)."""
+        return self._cur.copy()
+
+
+def cycle_figures(cycles: list) -> dict:
+    """Last cycle's max, RMS and cycle-to-cycle, and Table III means/std over the window (um)."""
+    k = len(cycles)
+    pc = per_cycle(np.concatenate(cycles), cycles[0].size, k)
+    um = 1e6
+    return {
+        "cycles": k,
+        "last_max_um": float(pc["max"][-1] * um), "last_rms_um": float(pc["rms"][-1] * um),
+        "last_c2c_um": float(pc["c2c"][-1] * um),
+        **{f"{key}_um": float(np.mean(pc[key]) * um) for key in ("max", "rms", "c2c")},
+        **{f"{key}_std_um": float(np.std(pc[key], ddof=0) * um) for key in ("max", "rms", "c2c")},
+    }

@@ -1,0 +1,66 @@
+"""Which operator requests may be sent at all; each refusal names its reason.
+
+Why on the host as well as on the board: the board rejects an out-of-range argument, but only
+after the request has crossed the link; a request the supervisor already knows to be unsafe (a
+controller that was not generated, a cam scale outside (0, 1]) is refused here, at once, with a
+reason the operator can act on.  The board's own checks stay the last line.
+"""
+from __future__ import annotations
+
+import math
+
+from .state import BoardInfo, LinkInfo
+
+CONTROLLER_LETTERS = "ABCDEF"
+
+
+def controller_names(board: BoardInfo, suite_names: list[str] | None) -> list[str] | None:
+    """Names of the generated controllers in firmware order (index 0 first), or None if unknown.
+
+    `hydracam generate --controllers all` renders the suite's controllers sorted by name; when the
+    suite has exactly as many controllers as the board reports (PONG), that is the mapping.
+    Without --suite the names are assumed to be A, B, ... in order.
+    """
+    n = board.n_controllers
+    if n is None:
+        return list(suite_names) if suite_names else None
+    if suite_names and len(suite_names) == n:
+        return list(suite_names)
+    return [CONTROLLER_LETTERS[i] if i < len(CONTROLLER_LETTERS) else f"#{i}" for i in range(n)]
+
+
+def link_refusal(link: LinkInfo) -> str | None:
+    if link.read_only:
+        return "replay is read-only: commands go to a live board only"
+    if not link.connected:
+        return "link is down: nothing can be sent"
+    return None
+
+
+def check_controller(name: str, board: BoardInfo, link: LinkInfo, suite_names: list[str] | None) -> tuple[str | None, int | None]:
+    """(refusal, index): refusal is None when the switch may be sent."""
+    why = link_refusal(link)
+    if why:
+        return why, None
+    names = controller_names(board, suite_names)
+    if names is None:
+        return "the board has not said which controllers it carries yet (no PONG)", None
+    if name not in names:
+        return f"controller {name} was not generated (this board has {', '.join(names)})", None
+    idx = names.index(name)
+    if board.n_controllers is not None and idx >= board.n_controllers:
+        return f"controller {name} is index {idx}, the board has {board.n_controllers}", None
+    if board.faults:
+        return "a fault is latched: clear it first (x)", None
+    return None, idx
+
+
+def check_scale(scale: float, link: LinkInfo) -> str | None:
+    why = link_refusal(link)
+    if why:
+        return why
+    if not (isinstance(scale, (int, float)) and math.isfinite(scale)):
+        return f"cam scale {scale!r} is not a number"
+    if not 0.0 < scale <= 1.0:
+        return f"cam scale {scale:g} is outside (0, 1]"
+    return None

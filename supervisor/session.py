@@ -1,0 +1,126 @@
+"""The link worker's loop: read, record, decode, update the state, send commands, keep alive.
+
+Why a plain class, not Textual code: the same loop runs inside the app's worker thread, in the
+benchmark and in tests, and it must be testable without a screen.  `run(stop)` blocks until the
+event is set; every exception from the port becomes "link lost" and a reconnect attempt, never a
+crash.  A PONG every HEARTBEAT_S tells the board the host is alive (the firmware's link-loss
+supervision) and says how many controllers it carries and which suite it was built from.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import fields
+
+from generator import protocol
+
+from .commands import CommandDesk
+from .link import LinkDown
+from .state import TelemetryState
+
+HEARTBEAT_S = 0.2
+SILENCE_S = 0.6                 # no byte for this long: the link is lost (telemetry is 250 frames/s)
+RETRY_OPEN_S = 0.25
+
+
+def _add_stats(a: protocol.DecoderStats, b: protocol.DecoderStats) -> protocol.DecoderStats:
+    return protocol.DecoderStats(**{f.name: getattr(a, f.name) + getattr(b, f.name) for f in fields(a)})
+
+
+class Session:
+    def __init__(self, link, state: TelemetryState | None = None, desk: CommandDesk | None = None,
+                 clock=time.monotonic):
+        self.link = link
+        self.state = state or TelemetryState(link.name, read_only=link.read_only)
+        self.desk = desk or CommandDesk()
+        self.clock = clock
+        self.recorder = None
+        self._rec_lock = threading.Lock()
+        self._past = protocol.DecoderStats()      # totals of earlier connections
+        self.decoder = protocol.FrameDecoder()
+        self._token = 0
+        self.bytes_in = 0
+
+    # --- recording (UI thread) -----------------------------------------------------------
+    def set_recorder(self, recorder) -> None:
+        with self._rec_lock:
+            old, self.recorder = self.recorder, recorder
+        if old is not None:
+            old.close()
+        self.state.set_link(recording=None if recorder is None else str(recorder.path))
+
+    # --- the loop (worker thread) --------------------------------------------------------
+    def run(self, stop: threading.Event) -> None:
+        try:
+            while not stop.is_set():
+                if not self._connect(stop):
+                    continue
+                try:
+                    self._serve(stop)
+                except LinkDown as exc:
+                    self._lost(str(exc))
+        finally:
+            self.link.close()
+            self.set_recorder(None)
+
+    def _connect(self, stop: threading.Event) -> bool:
+        try:
+            self.link.open()
+        except LinkDown as exc:
+            self.state.set_link(connected=False, message=str(exc))
+            stop.wait(RETRY_OPEN_S)
+            return False
+        self._past = _add_stats(self._past, self.decoder.stats)
+        self.decoder = protocol.FrameDecoder()
+        self.state.reset_stream()
+        st = self.state.link
+        self.state.set_link(connected=True, message="connected", last_rx=self.clock(),
+                            reconnects=st.reconnects + (1 if st.ever_connected else 0), ever_connected=True)
+        return True
+
+    def _lost(self, why: str) -> None:
+        self.link.close()
+        self.state.set_link(connected=False, message=f"LINK LOST: {why}", lost_count=self.state.link.lost_count + 1)
+
+    def _serve(self, stop: threading.Event) -> None:
+        last_rx = last_ping = self.clock()
+        last_rates = 0.0
+        while not stop.is_set():
+            data = self.link.read()
+            now = self.clock()
+            if data:
+                last_rx = now
+                self.poll(data)
+            elif getattr(self.link, "finished", False):
+                self.state.set_link(finished=True, message="replay finished")
+            elif not self.link.read_only and now - last_rx > SILENCE_S:
+                raise LinkDown(f"no data for {now - last_rx:.1f} s")
+            if not self.link.read_only:
+                if now - last_ping >= HEARTBEAT_S:
+                    self._token = (self._token + 1) & 0xFFFFFFFF
+                    self.desk.file("ping", protocol.encode_ping, self._token, silent=True)
+                    last_ping = now
+                out = self.desk.outbox()
+                if out:
+                    self.link.write(b"".join(out))
+            if now - last_rates >= 0.1:
+                self.state.update_rates(_add_stats(self._past, self.decoder.stats), now)
+                self.state.set_link(last_rx=last_rx, last_ack_latency_s=self.desk.last_latency_s)
+                last_rates = now
+
+    def poll(self, data: bytes) -> None:
+        """One chunk of received bytes: record it raw, decode, dispatch."""
+        self.bytes_in += len(data)
+        with self._rec_lock:
+            if self.recorder is not None:
+                self.recorder.write(data)
+        tlm = []
+        for fr in self.decoder.feed(data):
+            name = fr.msg.name
+            if name == "telemetry":
+                tlm.append(fr)
+            elif name == "ack":
+                self.desk.on_ack(fr.values)
+            elif name == "pong":
+                self.state.add_pong(fr.values)
+        self.state.add_telemetry(tlm)

@@ -1,0 +1,38 @@
+"""Command bookkeeping and refusals without a board: pending, retried with the same seq, timeout."""
+from generator import protocol as pr
+from supervisor import safety
+from supervisor.commands import CommandDesk
+from supervisor.state import BoardInfo, LinkInfo
+
+
+def test_pending_retry_timeout_and_ack():
+    t = [0.0]
+    desk = CommandDesk(retry_s=0.25, timeout_s=1.0, clock=lambda: t[0])
+    c = desk.file("controller C", pr.encode_set_controller, 1)
+    first = desk.outbox()
+    assert first == [c.frame] and c.status == "pending" and "pending" in desk.lines()[-1]
+    t[0] = 0.3
+    assert desk.outbox() == [c.frame]                  # a retry is the same frame, same seq
+    t[0] = 1.2
+    assert desk.outbox() == [] and c.status == "timeout" and "TIMEOUT" in desk.lines()[-1]
+    d = desk.file("stop", pr.encode_stop)
+    desk.outbox()
+    t[0] = 1.25
+    assert desk.on_ack({"cmd_id": 0x13, "cmd_seq": d.seq, "result": 0, "reason": 0}) is d
+    assert d.status == "accepted" and abs(d.latency_s - 0.05) < 1e-9
+    e = desk.file("scale", pr.encode_set_cam_scale, 0.5)
+    assert desk.on_ack({"cmd_id": 0x12, "cmd_seq": e.seq, "result": 1, "reason": 2}).status == "rejected"
+    assert "out of range" in desk.lines()[-1]
+
+
+def test_refusals_name_their_reason():
+    up = LinkInfo(connected=True)
+    b = BoardInfo(n_controllers=3, controller=0)
+    assert safety.check_controller("B", b, up, ["A", "C", "F"])[0] == "controller B was not generated (this board has A, C, F)"
+    assert safety.check_controller("C", b, up, ["A", "C", "F"]) == (None, 1)
+    assert "latched" in safety.check_controller("C", BoardInfo(n_controllers=3, faults=1), up, ["A", "C", "F"])[0]
+    assert "down" in safety.check_controller("C", b, LinkInfo(connected=False), None)[0]
+    assert "read-only" in safety.check_scale(0.5, LinkInfo(connected=True, read_only=True))
+    for bad in (0.0, -0.1, 1.01, float("nan")):
+        assert safety.check_scale(bad, up)
+    assert safety.check_scale(1.0, up) is None and safety.check_scale(0.05, up) is None
