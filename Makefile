@@ -26,7 +26,7 @@ bench: $(STAMP)
 # Optional cross-compiler and analysers for the firmware targets (Debian packages).
 toolchain:
 	apt-get update -qq
-	apt-get install -y -qq --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi cppcheck valgrind tmux
+	apt-get install -y -qq --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi cppcheck valgrind tmux clang libclang-rt-14-dev
 
 clean:
 	rm -rf build $(VENV) *.egg-info
