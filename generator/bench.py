@@ -82,7 +82,7 @@ def bench_closed_loop(suite_path: Path, runs: int, quick: bool) -> list[dict]:
     from .suite import load_suite
 
     suite = load_suite(suite_path)
-    settle = 5 if quick else 20
+    settle = 5 if quick else 40
     case = TrackingCase("F", 1.0, ("fb", "rc", "ff"), settle_cycles=settle)
     sim_s = (settle + 5) * 200 * 0.5e-3
     try:
@@ -174,15 +174,45 @@ def bench_supervisor(suite_path: Path, work: Path, runs: int, quick: bool) -> li
     rows = [{"name": "supervisor: frames decoded per s", "unit": "frames / s", **_stats(rates)},
             {"name": "supervisor: decode CPU share at 2 kHz", "unit": "% of one core",
              **_stats([100 * need / r for r in rates])}]
-    try:
-        from sim.realtime import ack_latency_s
-    except ImportError as exc:
-        rows.append({"name": "command ack latency (emulator)", "unit": "ms",
-                     "skipped": f"real-time emulator API unavailable ({exc})"})
-    else:
-        lat = ack_latency_s(suite_path, n=3 if quick else 10)
-        rows.append({"name": "command ack latency (emulator)", "unit": "ms", **_stats([1e3 * x for x in lat])})
+    lat = ack_latency_s(suite_path, n=5 if quick else 20)
+    rows.append({"name": "command ack latency (emulator)", "unit": "ms", "note":
+                 "set_controller written on the pty -> its ACK decoded, real-time emulator at 921600 baud",
+                 **_stats([1e3 * x for x in lat])})
     return rows
+
+
+def ack_latency_s(suite_path: Path, n: int = 10) -> list[float]:
+    """Round trip of a controller-switch command through the real-time emulator's pty, as the
+    supervisor sees it: from the write to the decoded ACK with the same sequence number."""
+    import serial
+
+    from sim.realtime import RealtimeEmulator
+    from . import protocol
+    from .suite import load_suite
+    out = []
+    with RealtimeEmulator(load_suite(suite_path)) as emu:
+        link = serial.Serial(emu.port_path, 921600, timeout=0.01)
+        dec = protocol.FrameDecoder()
+        n_ctrl = len(emu.controllers)
+        try:
+            time.sleep(0.3)
+            link.reset_input_buffer()
+            for i in range(n):
+                seq = (i + 10) % 256
+                t0 = time.perf_counter()
+                link.write(protocol.encode_set_controller(seq, i % n_ctrl))
+                got = None
+                while got is None and time.perf_counter() - t0 < 2.0:
+                    for f in dec.feed(link.read(4096)):
+                        if f.name == "ack" and f.values.get("cmd_seq") == seq:
+                            got = time.perf_counter() - t0
+                if got is None:
+                    raise RuntimeError(f"no ACK for command {seq} within 2 s")
+                out.append(got)
+                time.sleep(0.05)
+        finally:
+            link.close()
+    return out
 
 
 def _telemetry_stream(suite_path: Path, work: Path, ticks: int) -> dict:
