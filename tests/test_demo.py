@@ -1,0 +1,27 @@
+"""The main job end to end (about 40 s on 2 cores): every stage, the report and its figures."""
+import json
+
+from generator.cli import main
+
+FIGURES = {"fig2_frf.png", "fig3_models.png", "fig4_uncertainty.png", "fig5_sensitivity_A.png",
+           "fig6_sensitivity_F.png", "fig7_steps.png", "fig8_cam.png", "fig9_pure_rc.png",
+           "fig10_errors.png", "fig_snom.png"}
+
+
+def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Table III" in text and "hydracam supervise --emulator --suite" in text
+    assert FIGURES <= {p.name for p in (out / "figures").iterdir()}
+    md = (out / "report.md").read_text()
+    assert all(f"figures/{f}" in md for f in FIGURES)
+    assert "<table>" in (out / "report.html").read_text()
+    t3 = json.loads((out / "table3.json").read_text())
+    assert t3["engine"] == "c" and len(t3["rows"]) == 37
+    # the report quotes this run's numbers: F at full scale, as in table3.json
+    f1 = next(r for r in t3["rows"] if r["case"]["controller"] == "F" and r["case"]["scale"] == 1.0
+              and r["case"]["plugins"] == ["fb", "rc", "ff"])
+    assert f"{f1['metrics']['max_um']:.0f} ({f1['metrics']['max_std_um']:.0f})" in md
+    for target in ("host", "generic-f32"):
+        assert (out / f"fw-{target}" / "hc_ctrl.c").exists()
