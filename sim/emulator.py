@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .rig import c_rig_params
 from .native import CSRC, compiler, header_cdef
 
 PROJECT = Path(__file__).resolve().parents[1]
@@ -188,16 +189,7 @@ class Emulator:
         shutil.copyfile(lib_path, tmp)
         self._tmp = tmp
         self.lib = self.ffi.dlopen(tmp)
-        self._p = self.ffi.new("hc_rig_params *")
-        fields = {name for name, _ in self.ffi.typeof("hc_rig_params").fields}
-        missing = fields - set(self.params.values)
-        if missing:
-            raise RuntimeError(f"rig schema and C struct disagree: {sorted(missing)}")
-        for name, value in self.params.values.items():
-            setattr(self._p, name, value)
-        code = self.lib.hc_rig_check(self._p)
-        if code != 0:
-            raise InputError(f"rig parameters rejected by the C model (code {code})")
+        self._p = c_rig_params(self.ffi, self.lib, self.params)
         self.n_per_rev = int(n_per_rev)
         self._chunk = self.ffi.new("uint8_t[]", 65536)
         self.reset(seed)

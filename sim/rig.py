@@ -11,22 +11,30 @@ from .native import rig_lib
 from .rigparams import RigParams, load_rig
 
 
+def c_rig_params(ffi, lib, params: RigParams):
+    """The C model's parameter struct filled from a checked RigParams (one place for every
+    library that links rig.c: the rig handle and the emulator)."""
+    from .errors import InputError
+    p = ffi.new("hc_rig_params *")
+    fields = {name for name, _ in ffi.typeof("hc_rig_params").fields}
+    missing = fields - set(params.values)
+    if missing:
+        raise RuntimeError(f"rig schema and C struct disagree: {sorted(missing)}")
+    for name, value in params.values.items():
+        setattr(p, name, value)
+    code = lib.hc_rig_check(p)
+    if code != 0:
+        raise InputError(f"rig '{params.name}': parameters rejected by the C model (code {code})")
+    return p
+
+
 class Rig:
     """One rig instance with its own noise generator (seeded: same seed, same numbers)."""
 
     def __init__(self, params: RigParams | None = None, seed: int = 0):
         self.params = params or load_rig()
         self._ffi, self._lib = rig_lib()
-        self._p = self._ffi.new("hc_rig_params *")
-        fields = {name for name, _ in self._ffi.typeof("hc_rig_params").fields}
-        missing = fields - set(self.params.values)
-        if missing:
-            raise RuntimeError(f"rig schema and C struct disagree: {sorted(missing)}")
-        for name, value in self.params.values.items():
-            setattr(self._p, name, value)
-        code = self._lib.hc_rig_check(self._p)
-        if code != 0:
-            raise ValueError(f"rig parameters rejected by the C model (code {code})")
+        self._p = c_rig_params(self._ffi, self._lib, self.params)
         self._r = self._ffi.new("hc_rig *")
         self._out = self._ffi.new("hc_rig_out *")
         self.reset(seed)
