@@ -29,6 +29,7 @@ firmware's and this loop's state are static.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -171,6 +172,16 @@ def _cdef() -> str:
     return header_cdef(CSRC / "rig.h") + _CDEF.format(real="double") + _EMU_CDEF
 
 
+@functools.lru_cache(maxsize=1)
+def _ffi():
+    """One parsed declaration set per process (parsing costs more than a short run); each
+    Emulator still dlopens its own copy of the library, so the C state stays private."""
+    import cffi
+    ffi = cffi.FFI()
+    ffi.cdef(_cdef())
+    return ffi
+
+
 class Emulator:
     """One emulated board + rig (a private copy of the library: static C state per instance).
 
@@ -178,12 +189,9 @@ class Emulator:
     and read_tx() what the board's UART would send."""
 
     def __init__(self, lib_path, rig_params=None, seed: int = 0, n_per_rev: int = 200):
-        import cffi
-
         from .rigparams import load_rig
         self.params = rig_params or load_rig()
-        self.ffi = cffi.FFI()
-        self.ffi.cdef(_cdef())
+        self.ffi = _ffi()
         fd, tmp = tempfile.mkstemp(suffix=".so", prefix="hcemu-")
         os.close(fd)
         shutil.copyfile(lib_path, tmp)
