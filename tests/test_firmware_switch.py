@@ -79,7 +79,6 @@ def test_keeping_repetitive_memory_beats_reset(runs):
           f"{[round(x * 1e6) for x in cold]} um")
     assert sum(keep) < sum(reset)
     assert sum(keep) < sum(cold)
-    assert fw.DEFAULT_CONFIG["rc_transfer_default"] == 1
     # the transient against the incoming controller's steady error is measured on the nonlinear
     # rig with the real suite in test_firmware_switch_rig.py (here the linear plant is learned to
     # ~1 um, so any transient exceeds that)

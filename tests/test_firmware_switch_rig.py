@@ -36,8 +36,10 @@ def lib(suite, tmp_path_factory):
     return fw.build_host_library(model, tmp_path_factory.mktemp("fw-rig"))
 
 
-def _run(lib, names, start: str, events: dict, n: int = T_END) -> np.ndarray:
+def _run(lib, names, start: str, events: dict, n: int = T_END, keep=None) -> np.ndarray:
     h = fw.HostFirmware(lib)
+    if keep is not None:
+        h.set_rc_transfer(keep)
     h.command(pr.encode_set_controller(1, names.index(start)))
     rig = Rig(seed=0)
     master = (np.arange(n, dtype=np.int64) * 64 % 12800).astype(np.uint32)
@@ -74,3 +76,19 @@ def test_switch_transients_stay_within_the_incoming_steady_error(lib, suite):
     # transient stays within 1.6x of the outgoing controller's steady error.
     assert after_f <= steady["F"]
     assert after_a <= 1.6 * max(steady["A"], steady["F"])
+
+
+def test_default_transfer_mode_is_the_one_measured_better(lib, suite):
+    """Keep or reset the repetitive memory on a switch: the default is what the rig says."""
+    names = sorted(suite["controllers"])
+    w = fw.DEFAULT_CONFIG["switch_warmup_ticks"]
+    ev = {T0 - w: pr.encode_set_controller(2, names.index("A")),
+          T1 - w: pr.encode_set_controller(3, names.index("F"))}
+    worst = {}
+    for keep in (True, False):
+        e = _run(lib, names, "F", ev, keep=keep)
+        worst[keep] = np.max(np.abs(e[T0:T0 + 10 * N])) + np.max(np.abs(e[T1:T1 + 10 * N]))
+    print(f"\nsum of the worst errors in 10 revolutions after each switch: keep {worst[True] * 1e6:.0f} um, "
+          f"reset {worst[False] * 1e6:.0f} um")
+    default_keep = bool(fw.DEFAULT_CONFIG["rc_transfer_default"])
+    assert worst[default_keep] <= worst[not default_keep]
