@@ -119,16 +119,21 @@ def _mac_lower_bound(ctrl: dict) -> dict:
     return {"fb": fb, "all": fb + rc + ff}
 
 
-def bench_firmware(suite_path: Path, work: Path) -> list[dict]:
-    """hc_step() instructions (callgrind, deterministic) and the Cortex-M4F image size."""
-    import shutil
-
-    from . import firmware, fwmodel
+def firmware_model(suite_path: Path) -> dict:
+    """The firmware model of every controller of the suite with the built-in cam (as `generate`)."""
+    from . import fwmodel
     from .cam import CamReference
     from .suite import load_suite
     suite = load_suite(suite_path)
-    model = fwmodel.build_firmware_model(suite, list(suite["controllers"]), CamReference().samples,
-                                         suite_hash=suite["content_hash"])
+    return fwmodel.build_firmware_model(suite, list(suite["controllers"]), CamReference().samples,
+                                        suite_hash=suite["content_hash"])
+
+
+def bench_firmware(model: dict, work: Path) -> list[dict]:
+    """hc_step() instructions (callgrind, deterministic) and the Cortex-M4F image size."""
+    import shutil
+
+    from . import firmware
     active = model["controllers"][0]          # hc_init starts with the first generated controller
     macs = _mac_lower_bound(active)
     rows = []
@@ -159,11 +164,11 @@ def bench_firmware(suite_path: Path, work: Path) -> list[dict]:
     return rows
 
 
-def bench_supervisor(suite_path: Path, work: Path, runs: int, quick: bool) -> list[dict]:
+def bench_supervisor(suite_path: Path, model: dict, work: Path, runs: int, quick: bool) -> list[dict]:
     """Decoder throughput at the full telemetry rate, its CPU share, and command-ack latency."""
     from . import protocol
 
-    stream = _telemetry_stream(suite_path, work, 2000)
+    stream = _telemetry_stream(model, work, 2000)
     rates = []
     for _ in range(runs):
         dec = protocol.FrameDecoder()
@@ -215,16 +220,11 @@ def ack_latency_s(suite_path: Path, n: int = 10) -> list[float]:
     return out
 
 
-def _telemetry_stream(suite_path: Path, work: Path, ticks: int) -> dict:
+def _telemetry_stream(model: dict, work: Path, ticks: int) -> dict:
     """`ticks` ticks of telemetry exactly as the host firmware emits it at 2 kHz (no decimation)."""
     import numpy as np
 
-    from . import firmware, fwmodel
-    from .cam import CamReference
-    from .suite import load_suite
-    suite = load_suite(suite_path)
-    model = fwmodel.build_firmware_model(suite, list(suite["controllers"]), CamReference().samples,
-                                         suite_hash=suite["content_hash"])
+    from . import firmware
     lib = firmware.build_host_library(model, work / "tlm-host")
     fw = firmware.HostFirmware(lib)
     enc = np.zeros(ticks, dtype=np.int32)
@@ -245,8 +245,9 @@ def run_bench(quick: bool = False, work: Path | None = None) -> dict:
     rows = [bench_rig(2.0 if quick else 10.0, runs)]
     suite_path, times = _suite_for_bench(work, quick)
     rows += bench_closed_loop(suite_path, runs, quick)
-    rows += bench_firmware(suite_path, work)
-    rows += bench_supervisor(suite_path, work, runs, quick)
+    model = firmware_model(suite_path)
+    rows += bench_firmware(model, work)
+    rows += bench_supervisor(suite_path, model, work, runs, quick)
     rows += bench_pipeline(suite_path, times, quick)
     return {
         "schema": "hydracam-bench/1",

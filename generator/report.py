@@ -161,14 +161,13 @@ def table2_md(val) -> str:
 
 
 def table3_md(t3) -> str:
-    from sim.track_cli import PAPER_TABLE3
+    from sim.track_cli import PAPER_TABLE3, is_table3_cell
     from sim.tracking import BASELINE
 
     def cell(m):
         return f"{m[0]:.0f} ({m[1]:.0f}) {m[2]:.1f} ({m[3]:.1f}) {m[4]:.1f} ({m[5]:.1f})"
 
-    main = [r for r in t3["rows"] if list(r["case"]["plugins"]) == ["fb", "rc", "ff"]
-            and r["case"]["controller"] != BASELINE]
+    main = [r for r in t3["rows"] if is_table3_cell(r)]
     names = sorted({r["case"]["controller"] for r in main})
     rows = []
     for s in sorted({r["case"]["scale"] for r in main}):

@@ -177,15 +177,18 @@ def run_table3_cases(suite_path, cases, rig_path=None, cam_path=None, engine="py
     return [{"case": asdict(c), **out[c]} for c in cases]
 
 
+def is_table3_cell(row: dict) -> bool:
+    """A Table III proper case (all plug-ins, a suite controller), not the baseline or an ablation."""
+    return tuple(row["case"]["plugins"]) == ("fb", "rc", "ff") and row["case"]["controller"] != BASELINE
+
+
 def format_table3(rows: list[dict], with_paper: bool = True) -> str:
     """Rows of 'max (sd) rms (sd) c2c (sd)' per scale and controller, the paper's line under ours."""
     def cell(m):
         return (f"{m[0]:5.0f} ({m[1]:3.0f}) {m[2]:5.1f} ({m[3]:3.1f}) {m[4]:4.1f} ({m[5]:3.1f})"
                 if m else "      unstable")
 
-    table = [r for r in rows if r["case"]["plugins"] == ["fb", "rc", "ff"] or
-             r["case"]["plugins"] == ("fb", "rc", "ff")]
-    table = [r for r in table if r["case"]["controller"] != BASELINE]
+    table = [r for r in rows if is_table3_cell(r)]
     lines = ["Table III: max (sd)  RMS (sd)  cycle-to-cycle (sd), um; 'paper' lines are the paper's numbers"]
     scales = sorted({r["case"]["scale"] for r in table})
     for s in scales:

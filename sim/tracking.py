@@ -44,6 +44,9 @@ def track(rig: Rig, controller: ReferenceController, reference_cycle_m: np.ndarr
                           settle_cycles + n_cycles, rec, n)
 
 
+BASELINE = "RC0"          # controller name of the pure repetitive baseline (not a suite entry)
+
+
 @dataclass(frozen=True)
 class TrackingCase:
     """One Table III run: everything that determines its numbers (same case, same numbers)."""
@@ -76,6 +79,3 @@ def run_case(suite: dict, case: TrackingCase, rig_params=None, cam_profile_m=Non
     res = track(Rig(rig_params, seed=case.seed), ctrl, ref.samples, settle_cycles=case.settle_cycles)
     return {"metrics": res.metrics, "unstable": res.unstable, "reason": res.record.reason,
             "error_m": res.last_cycles_error_m() if not res.unstable else None}
-
-
-BASELINE = "RC0"

@@ -54,21 +54,20 @@ def step_response(params: RigParams, sos, amplitude_mm: float, seed: int = 0,
     return StepResult(amplitude_mm, y, False)
 
 
+def step_rms_differences(results: list[StepResult], dt: float, window_s: float = 0.1) -> dict[float, float | None]:
+    """Table II rows from step responses sorted by amplitude: RMS difference of each normalised
+    response to the first (smallest) one over the first window_s (None = unstable)."""
+    base = results[0]
+    n = int(round(window_s / dt))
+    return {r.amplitude_mm: None if base.unstable or r.unstable else float(
+        np.sqrt(np.mean((r.normalised[:n] - base.normalised[:n]) ** 2))) for r in results[1:]}
+
+
 def step_table(params: RigParams, sos, amplitudes_mm=STEP_AMPLITUDES_MM, seed: int = 0,
                window_s: float = 0.1) -> dict[float, float | None]:
-    """Table II row set for one controller: RMS difference to the smallest-amplitude response
-    over the first window_s after the step (None = unstable)."""
-    amps = sorted(amplitudes_mm)
-    results = [step_response(params, sos, a, seed) for a in amps]
-    base = results[0]
-    if base.unstable:
-        return {a: None for a in amps}
-    n = int(round(window_s / params.dt))
-    table: dict[float, float | None] = {}
-    for r in results[1:]:
-        table[r.amplitude_mm] = None if r.unstable else float(
-            np.sqrt(np.mean((r.normalised[:n] - base.normalised[:n]) ** 2)))
-    return table
+    """Table II row set for one controller (steps at every amplitude, then the RMS differences)."""
+    results = [step_response(params, sos, a, seed) for a in sorted(amplitudes_mm)]
+    return step_rms_differences(results, params.dt, window_s)
 
 
 def sensitivity_sweep(params: RigParams, sos, amplitude_mm: float, freqs_hz: np.ndarray,

@@ -54,21 +54,14 @@ def wp_magnitude(break_rad_s: float, dt: float):
 
 def validate_controller(entry: dict, params, seed: int = 0) -> dict:
     """Both measurements for one suite entry."""
-    from .validate import max_allowable_amplitude, step_response
+    from .validate import max_allowable_amplitude, step_response, step_rms_differences
 
     dt = entry["kfb_z"]["dt"]
     best, detail = max_allowable_amplitude(params, entry["kfb_sos"],
                                            wp_magnitude(entry["break_frequency_rad_s"], dt),
                                            SENSITIVITY_AMPLITUDES_MM, seed=seed)
     steps = [step_response(params, entry["kfb_sos"], a, seed) for a in STEP_AMPLITUDES_MM]
-    base = steps[0]
-    n = int(round(0.1 / dt))
-    table2 = {}
-    for r in steps[1:]:
-        if base.unstable or r.unstable:
-            table2[r.amplitude_mm] = None
-        else:
-            table2[r.amplitude_mm] = float(np.sqrt(np.mean((r.normalised[:n] - base.normalised[:n]) ** 2)))
+    table2 = step_rms_differences(steps, dt)
     return {"max_allowable_amplitude_mm": best, "sensitivity": {str(k): v for k, v in detail.items()},
             "table2": {str(k): v for k, v in table2.items()},
             "steps": {str(r.amplitude_mm): {"normalised": np.nan_to_num(r.normalised, nan=0.0).tolist(),

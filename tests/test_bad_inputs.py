@@ -1,6 +1,6 @@
-"""Every input file is validated: one clear line naming the file, exit status 2, no traceback."""
-import json
+"""Every input file is validated: one clear line naming the file, exit status 2, no traceback.
 
+(A suite whose hash does not match is refused by generate: test_firmware_build.py.)"""
 import pytest
 
 from generator.cli import main
@@ -44,11 +44,3 @@ def test_bad_file_is_one_line_and_exit_2(bad, default_suite_file, capsys, argv, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and name in err and "Traceback" not in err
 
-
-def test_generate_refuses_a_tampered_suite(default_suite_file, tmp_path, capsys):
-    doc = json.loads(default_suite_file.read_text())
-    doc["controllers"]["F"]["kfb_sos"][0][0] *= 1.01
-    p = tmp_path / "tampered.json"
-    p.write_text(json.dumps(doc))
-    assert main(["generate", "--suite", str(p), "--target", "host", "--out", str(tmp_path / "fw")]) == 2
-    assert "hash" in capsys.readouterr().err
