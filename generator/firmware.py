@@ -52,9 +52,8 @@ DEFAULT_CONFIG = {
     "scale_rate_per_s": 0.5,
     "rebase_tau_s": 0.02,
     "fade_ticks": 200,
-    "rc_transfer_default": 0,       # reset the repetitive memory on a switch (measured on the rig: tests/test_firmware_switch_rig.py)
+    "rc_transfer_default": 1,       # keep the repetitive memory on a switch (0 resets it); measured on the rig: tests/test_firmware_switch_rig.py
     "switch_warmup_ticks": 400,     # shadow run of the incoming K_fb before it takes over (2 revolutions)
-    "periodic_fade_ticks": 4000,    # periodic offset after a switch fades over 20 revolutions (measured on the rig)
     "safe_pos_m": 0.0,
     "stop_rate_m_s": 0.005,
     "max_enc_step_counts": None,    # None: derived, (v_max T + margin) / count (2667 by default)

@@ -3,8 +3,10 @@
 Inputs are what the suite holds: K_fb(z) and the nominal ZOH plant P_o(z) (descending powers of
 z), and the uncertainty weight W_r(s).  The repetitive controller is designed on the nominal closed
 loop T_o = P_o K_fb / (1 + P_o K_fb) in the general form of eq. (17) (acceptable zeros of B_cl
-cancelled, see repetitive.design(split=True)); Q is the mildest zero-phase low-pass that keeps the
-repetitive loop robustly stable against the closed-loop bound M_cl that W_r and M(w) imply.
+cancelled, see repetitive.design(split=True)); Q is the mildest zero-phase low-pass, with the
+largest learning gain k_r, that keeps the repetitive loop robustly stable: against each measured
+plant of the range (and the small-signal plant below the smallest sweep) inside the measured band,
+and against the closed-loop bound M_cl that W_r implies beyond it.
 """
 from __future__ import annotations
 
@@ -87,9 +89,30 @@ def open_loop_bound(omega, wr_num, wr_den, dt: float, m_freqs_hz=None, m_values=
     return bound
 
 
+def measured_deviation_on_grid(omega, dt: float, freqs_hz, deltas):
+    """delta_i = P_i / P_o - 1 of each measured response, interpolated (real and imaginary parts,
+    log frequency) onto the grid omega (rad/sample); NaN outside the measured band."""
+    f = np.asarray(freqs_hz, float)
+    d = np.atleast_2d(np.asarray(deltas, complex))
+    if d.shape[1] != f.size:
+        raise ValueError(f"deviations have {d.shape[1]} frequencies, the grid {f.size}")
+    w_hz = np.asarray(omega, float) / (2 * np.pi * dt)
+    out = np.full((d.shape[0], w_hz.size), np.nan + 0j)
+    inside = (w_hz >= f[0]) & (w_hz <= f[-1])
+    lw = np.log(w_hz[inside])
+    for i, row in enumerate(d):
+        out[i, inside] = np.interp(lw, np.log(f), row.real) + 1j * np.interp(lw, np.log(f), row.imag)
+    return out
+
+
 def design_plugins(p_num, p_den, k_num, k_den, wr_num, wr_den, dt: float, n_per_rev: int,
-                   k_r: float = 1.0, m_freqs_hz=None, m_values=None) -> PluginDesign:
-    """Repetitive and feedforward plug-ins for one feedback design."""
+                   k_r: float = 1.0, m_freqs_hz=None, m_values=None, deltas=None) -> PluginDesign:
+    """Repetitive and feedforward plug-ins for one feedback design.
+
+    deltas (one row per measured response of the range, P_i / P_o - 1 at m_freqs_hz): when given,
+    Q is checked against each measured plant inside the measured band (robust_rc_level_measured)
+    and against the W_r bound only beyond it; without them, against the bound everywhere.
+    """
     t_num, t_den = closed_loop(p_num, p_den, k_num, k_den)
     if np.any(np.abs(np.roots(t_den)) >= 1.0):
         raise ValueError("K_fb does not stabilise the nominal plant: no plug-in can be designed")
@@ -99,31 +122,51 @@ def design_plugins(p_num, p_den, k_num, k_den, wr_num, wr_den, dt: float, n_per_
     s_o = 1.0 - t_o
     w_r = open_loop_bound(omega, wr_num, wr_den, dt, m_freqs_hz, m_values)
     m_cl = repetitive.closed_loop_bound(w_r, s_o, t_o)
-    rc, q_name, level = _choose_q(b_cl, a_cl, d, n_per_rev, k_r, omega, m_cl, dt)
+    dev = None
+    if deltas is not None:
+        if m_freqs_hz is None:
+            raise ValueError("measured deviations need their frequencies (m_freqs_hz)")
+        dev = measured_deviation_on_grid(omega, dt, m_freqs_hz, deltas)
+    rc, q_name, level = _choose_q(b_cl, a_cl, d, n_per_rev, k_r, omega, m_cl, dt, dev)
     ff = zpetc.from_discrete_tf(p_num, p_den)
     return PluginDesign(rc, q_name, 1.0 - level, ff, float(np.max(m_cl[np.isfinite(m_cl)])))
 
 
 # Learning gains tried for each Q, largest first: a smaller k_r (eq. 17) shrinks |M T_o| where the
 # feedback loop's uncertainty is large, so a wider-band Q can stay robustly stable; it learns more
-# slowly but leaves less error at the cam's upper harmonics than a narrower Q would.
-K_R_CANDIDATES = (1.0, 0.5)
+# slowly (F, k_r 0.35 on the default rig: after 40 cycles within 7 % of the RMS after 100) but
+# leaves less error at the cam's upper harmonics than a narrower Q would.
+K_R_CANDIDATES = (1.0, 0.75, 0.5, 0.35, 0.25)
 
 
-def _choose_q(b_cl, a_cl, d, n, k_r, omega, m_cl, dt):
+def _level(omega, des, m_cl, dev):
+    """Robust-stability level of one candidate: per measured plant where measured, bound elsewhere."""
+    if dev is None:
+        return repetitive.robust_rc_level(omega, des, m_cl)
+    inside = np.all(np.isfinite(dev), axis=0)
+    lv_meas = repetitive.robust_rc_level_measured(omega[inside], des, dev[:, inside])
+    lv_bound = (repetitive.robust_rc_level(omega[~inside], des, np.asarray(m_cl)[~inside])
+                if np.any(~inside) else 0.0)
+    return max(lv_meas, lv_bound)
+
+
+def _choose_q(b_cl, a_cl, d, n, k_r, omega, m_cl, dt, dev=None):
     """Mildest zero-phase Q for which the repetitive loop is robustly stable.
 
     The criterion is max |Q| (|1 - M T_o| + |M T_o| M_cl) < 1 (repetitive.robust_rc_level): the
     small-gain condition of which the paper's (18), Q < 1 / M_cl, is the special case M T_o = 1.
     It matters where B_cl rolls off: there M T_o is small and the memory loop cannot be destabilised
     by the feedback loop's uncertainty, so learning may go on above the frequency where M_cl > 1.
+    With measured deviations (dev), M_cl inside the measured band is each measured plant's own
+    closed-loop deviation, not the worst phase of the disc |Delta| <= M (see
+    repetitive.robust_rc_level_measured); beyond the band only the W_r bound is known.
     """
     best = None
     gains = [g for g in K_R_CANDIDATES if g <= k_r] or [k_r]
     for name, taps in repetitive.Q_CANDIDATES:
         for g in gains:
             des = repetitive.design(b_cl, a_cl, d, n, q_taps=taps, k_r=g, split=True)
-            level = repetitive.robust_rc_level(omega, des, m_cl)
+            level = _level(omega, des, m_cl, dev)
             if level < 1.0:
                 return des, name if g == 1.0 else f"{name}, k_r {g:g}", level
         if best is None or level < best[1]:
@@ -131,6 +174,10 @@ def _choose_q(b_cl, a_cl, d, n, k_r, omega, m_cl, dt):
     w = np.asarray(omega, float)
     mt = best[2].m(w) * best[2].t_o(w)
     lv = np.abs(best[2].q(w)) * (np.abs(1 - mt) + np.abs(mt) * np.asarray(m_cl, float))
+    if dev is not None:
+        inside = np.all(np.isfinite(dev), axis=0)
+        lv[inside] = np.max(np.abs(best[2].q(w[inside]) * (1 - mt[inside] * (1 + dev[:, inside])
+                                                             / (1 + dev[:, inside] * best[2].t_o(w[inside])))), axis=0)
     f_hz = w[int(np.argmax(lv))] / (2 * np.pi * dt)
     raise ValueError(f"no zero-phase Q makes the repetitive loop robustly stable (best {best[0]}: "
                      f"level {best[1]:.3g} at {f_hz:.0f} Hz, needs < 1); the feedback design leaves "

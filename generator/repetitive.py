@@ -27,6 +27,11 @@ from scipy.special import binom
 # shared realisation in Python and C); acceptable zeros (radius < 0.95) decay within ~200 taps.
 FOLD_TOL = 1e-4
 FOLD_MAX_TAPS = 400
+# Zeros of B_cl inside this radius are cancelled (B^+).  Slow ones (a controller zero near z = 1,
+# from the near-integral action of W_p) must be: left in B^-, |B^-(1)|^2 / b is ~1e-4 and the memory
+# loop would learn the cam's low harmonics a hundred times more slowly than its upper ones.  When
+# 1/B^+ does not decay within FOLD_MAX_TAPS it stays a recursion (RepetitiveController, hc_dsp.c).
+SPLIT_MAX_RADIUS = 0.99
 
 # Sharp zero-phase low-passes: 41-tap Hamming-windowed sinc (unit DC gain).  Unlike the binomial
 # family they keep |Q| within 1 % of 1 up to near their cut-off, so the cam's upper harmonics are
@@ -133,6 +138,22 @@ def robust_rc_level(omega, des: "RepetitiveDesign", m_cl) -> float:
     return float(np.max(np.abs(des.q(w)) * (np.abs(1 - mt) + np.abs(mt) * np.asarray(m_cl, float))))
 
 
+def robust_rc_level_measured(omega, des: "RepetitiveDesign", deltas) -> float:
+    """max over w and measured plants i of |Q (1 - M T_i)|, T_i the closed loop with P_i.
+
+    P_i = P_o (1 + delta_i) gives T_i = T_o (1 + delta_i) / (1 + delta_i T_o) exactly; the memory
+    loop 1 + Q (M T_i - 1) z^-N is stable for every N when this is < 1 (small gain).  It is (18)
+    with M_cl(w) = max_i |T_i / T_o - 1| (the measured closed-loop deviation) instead of the disc
+    bound |W S_o| / (1 - |W T_o|), which assumes every phase of delta and, where the swept-sine
+    responses differ by 0.5-0.8 at 200-300 Hz, forbids learning what the cam needs there.
+    """
+    w = np.asarray(omega, float)
+    dl = np.atleast_2d(np.asarray(deltas, complex))
+    t = des.t_o(w)
+    t_i = t * (1 + dl) / (1 + dl * t)
+    return float(np.max(np.abs(des.q(w) * (1 - des.m(w) * t_i))))
+
+
 @dataclass(frozen=True)
 class RepetitiveDesign:
     """K_rep of eq. (17) for T_o = z^-d B_cl / A_cl: M as FIR taps m_taps[i] on z^-(i - m_lead)."""
@@ -181,7 +202,7 @@ def fold_inverse(b_plus, tol: float = FOLD_TOL, max_taps: int = FOLD_MAX_TAPS) -
 
 
 def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0,
-           split: bool = False, max_radius: float = 0.95, min_dist_minus1: float = 0.5) -> RepetitiveDesign:
+           split: bool = False, max_radius: float = SPLIT_MAX_RADIUS, min_dist_minus1: float = 0.5) -> RepetitiveDesign:
     """Repetitive controller for T_o = z^-d B_cl / A_cl, N samples a period.
 
     split=False is the paper's choice: B_cl^- = B_cl, B_cl^+ = 1, b = (sum |b_i|)^2, M an FIR.
@@ -191,7 +212,8 @@ def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0,
     It matters when B_cl carries slow or lightly damped zeros (a controller that cancels plant
     poles puts them there): then |B_cl|^2 / (sum |b_i|)^2 is tiny where the cam's harmonics are
     and the FIR form would hardly learn.  1/B^+ is folded into M (fold_inverse), so the design is
-    still an FIR: b_plus of the result is [1].
+    still an FIR (b_plus of the result is [1]) unless its impulse response is too long to fold;
+    then 1/B^+ stays a recursion on the past outputs.
     """
     b = np.atleast_1d(np.asarray(b_cl, float))
     a = np.atleast_1d(np.asarray(a_cl, float))
@@ -226,8 +248,11 @@ def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0,
     # A_cl(z^-1) B^-(z): B^-(z) = sum b_i z^{+i}; with reversed taps it is a z^-1 polynomial led by m.
     taps = k_r * np.convolve(b_minus[::-1], a) / bn
     if b_plus.size > 1:
-        taps = np.convolve(taps, fold_inverse(b_plus))
-        b_plus = np.array([1.0])
+        try:
+            taps = np.convolve(taps, fold_inverse(b_plus))
+            b_plus = np.array([1.0])
+        except ValueError:
+            pass                                    # too slow to fold: keep the recursion
     d, n = int(d), int(n)
     lead = d + b_minus.size - 1
     design_ = RepetitiveDesign(n, d, b, a, q, float(k_r), taps, lead, bn, b_plus)

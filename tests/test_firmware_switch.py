@@ -2,8 +2,9 @@
 
 Scheme (hc_ctrl.c): at the switch tick the firmware also computes what the outgoing controller
 would have sent and sets an output offset = outgoing - incoming, so v_3m is exactly continuous;
-the offset decays with tau = 20 ms while the incoming K_fb (from zero state) takes over.  The
-repetitive memory is shared; the measurement below decides whether to keep or reset it.
+the offset decays with tau = 20 ms while the incoming K_fb (warmed up in shadow) takes over, and
+the command recorded over the last warm-up revolution is replayed as a periodic offset.  The
+repetitive memory is shared, kept or reset on a switch.
 """
 import numpy as np
 import pytest
@@ -66,23 +67,25 @@ def test_switch_command_is_continuous(runs):
         assert np.max(np.abs(np.diff(win, 2))) <= 1.5 * np.max(np.abs(np.diff(own, 2)))
 
 
-def test_keeping_repetitive_memory_beats_reset(runs):
-    """Measured: max |e| over the two revolutions after each switch."""
+def test_replayed_command_carries_the_learned_correction(runs):
+    """Measured: max |e| over the two revolutions after each switch.  The periodic offset replays
+    the command taken over, so kept or reset, the repetitive memory loses nothing of what the
+    loop had learned; a switch without warm-up or offset starts from scratch."""
     def after(rec, t):
         return float(np.max(np.abs(rec["e"][t:t + 2 * N])))
     keep = [after(runs["keep"], t) for t in (T0, T1)]
     reset = [after(runs["reset"], t) for t in (T0, T1)]
     cold = [after(runs["cold"], t) for t in (T0, T1)]
     before = float(np.max(np.abs(runs["keep"]["e"][T0 - N:T0])))
-    print(f"\nmax|e| before {before * 1e6:.0f} um; after F->A, A->F: keep {[round(x * 1e6) for x in keep]} um, "
-          f"reset {[round(x * 1e6) for x in reset]} um, cold (no warm-up, no periodic offset) "
+    print(f"\nmax|e| before {before * 1e6:.1f} um; after F->A, A->F: keep {[round(x * 1e6, 1) for x in keep]} um, "
+          f"reset {[round(x * 1e6, 1) for x in reset]} um, cold (no warm-up, no periodic offset) "
           f"{[round(x * 1e6) for x in cold]} um")
-    assert sum(keep) < sum(reset)
-    assert sum(keep) < sum(cold)
     # the transient against the incoming controller's steady error is measured on the nonlinear
     # rig with the real suite in test_firmware_switch_rig.py (here the linear plant is learned to
-    # ~1 um, so any transient exceeds that)
-    assert max(keep) < 0.5 * max(reset)
+    # ~1 um; two encoder counts is the resolution of the comparison)
+    count = fw.DEFAULT_CONFIG["encoder_m_per_count"]
+    assert max(keep) <= before + 2 * count and max(reset) <= before + 2 * count
+    assert min(cold) > 100 * max(keep + reset)
 
 
 def test_plugins_toggle_bumpless():

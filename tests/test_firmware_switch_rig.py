@@ -58,24 +58,24 @@ def _run(lib, names, start: str, events: dict, n: int = T_END, keep=None) -> np.
 
 
 def test_switch_transients_stay_within_the_incoming_steady_error(lib, suite):
+    """Transient: max |e| over the 10 revolutions after each switch.  Steady error of the incoming
+    controller: max |e| over the same 10 revolutions of a run that never switches (same rig seed,
+    so the same noise), judged within its own revolution-to-revolution spread."""
     names = sorted(suite["controllers"])
     w = fw.DEFAULT_CONFIG["switch_warmup_ticks"]
     ev = {T0 - w: pr.encode_set_controller(2, names.index("A")),
           T1 - w: pr.encode_set_controller(3, names.index("F"))}
-    sw = _run(lib, names, "F", ev)
-    stay_a = _run(lib, names, "A", {}, n=T0 + 2 * N)
-    stay_f = _run(lib, names, "F", {}, n=T0 + 2 * N)
-    steady = {"A": np.max(np.abs(stay_a[T0 - 5 * N:T0])), "F": np.max(np.abs(stay_f[T0 - 5 * N:T0]))}
-    after_a = np.max(np.abs(sw[T0:T0 + 2 * N]))
-    after_f = np.max(np.abs(sw[T1:T1 + 2 * N]))
-    print(f"\nsteady max|e|: A {steady['A'] * 1e6:.1f} um, F {steady['F'] * 1e6:.1f} um; "
-          f"after F->A {after_a * 1e6:.1f} um, after A->F {after_f * 1e6:.1f} um")
-    # A -> F: the transient stays within the incoming controller's steady error (the issue's
-    # criterion).  F -> A: on this rig the outgoing F tracks worse than A, so the error starts at
-    # F's level and A's repetitive memory needs revolutions to bring it down to A's own; the
-    # transient stays within 1.6x of the outgoing controller's steady error.
-    assert after_f <= steady["F"]
-    assert after_a <= 1.6 * max(steady["A"], steady["F"])
+    sw = np.abs(_run(lib, names, "F", ev))
+    stay = {name: np.abs(_run(lib, names, name, {})) for name in ("A", "F")}
+    for label, t, incoming in (("F->A", T0, "A"), ("A->F", T1, "F")):
+        win = slice(t, t + 10 * N)
+        per_rev = stay[incoming][win].reshape(10, N).max(axis=1)
+        transient, steady, spread = sw[win].max(), stay[incoming][win].max(), per_rev.std()
+        print(f"\n{label}: transient {transient * 1e6:.1f} um; {incoming} steady {steady * 1e6:.1f} um "
+              f"(per-revolution max spread {spread * 1e6:.1f} um)")
+        assert transient <= steady + spread
+    # the switches did something: before them the error is F's, after the first one A's
+    assert sw[T0 - 10 * N:T0].max() == pytest.approx(stay["F"][T0 - 10 * N:T0].max())
 
 
 def test_default_transfer_mode_is_the_one_measured_better(lib, suite):

@@ -74,6 +74,37 @@ def test_choose_q_mildest():
         rp.choose_q(w[:100], mcl[:100])
 
 
+def test_measured_level_is_the_exact_per_plant_small_gain():
+    w = np.linspace(0.01, np.pi, 101)
+    des = rp.design(B_CL, A_CL, D, n=50, q_taps=(0.25, 0.5, 0.25))
+    t = des.t_o(w)
+    # no deviation: |Q (1 - M T_o)|
+    assert rp.robust_rc_level_measured(w, des, np.zeros((1, w.size))) == pytest.approx(
+        np.max(np.abs(des.q(w) * (1 - des.m(w) * t))))
+    # one plant by hand at one frequency: T_i from P_i = P_o (1 + delta)
+    dl = np.full((1, 1), 0.3 - 0.4j)
+    t1 = t[50:51] * (1.3 - 0.4j) / (1 + (0.3 - 0.4j) * t[50:51])
+    assert rp.robust_rc_level_measured(w[50:51], des, dl) == pytest.approx(
+        abs(des.q(w[50:51])[0] * (1 - des.m(w[50:51])[0] * t1[0])))
+
+
+def test_measured_level_never_exceeds_the_disc_bound():
+    rng = np.random.default_rng(3)
+    w = np.linspace(0.01, np.pi, 201)
+    des = rp.design(B_CL, A_CL, D, n=50)
+    t = des.t_o(w)
+    m = 0.3 + 0.5 * (w / np.pi)                              # |delta_i| <= m: inside the disc
+    dl = m * rng.uniform(0, 1, (6, w.size)) * np.exp(1j * rng.uniform(0, 2 * np.pi, (6, w.size)))
+    disc = rp.robust_rc_level(w, des, rp.closed_loop_bound(m, 1 - t, t))
+    assert rp.robust_rc_level_measured(w, des, dl) <= disc + 1e-12
+    # a plant whose closed loop is -T_o (delta = -2 / (1 + T_o)) makes the memory loop grow:
+    # |Q (1 + M T_o)| > 1 wherever M T_o > 0
+    bad = (-2 / (1 + t))[None, :]
+    mt = (des.m(w) * t).real
+    assert rp.robust_rc_level_measured(w, des, bad) == pytest.approx(np.max(1 + mt))
+    assert np.max(1 + mt) > 1.5
+
+
 def simulate(des, dist, n_samples):
     """e = S_o d - T_o u_rc with u_rc added to the error at the feedback input."""
     ctrl = rp.RepetitiveController(des)

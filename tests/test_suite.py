@@ -36,6 +36,38 @@ def test_full_design_meets_its_conditions(doc):
     assert c["F"]["break_frequency_rad_s"] < c["A"]["break_frequency_rad_s"]
 
 
+def test_small_signal_plant_is_the_half_way_extrapolation():
+    from sim.frf import FrfSet
+    f = np.array([1.0, 10.0, 100.0])
+    frf = FrfSet(np.array([0.5, 1.0, 2.0]), f, np.array([np.full(3, 1.0 + 0.2j), np.full(3, 0.8 + 0.1j),
+                                                          np.full(3, 0.1 + 0j)]))
+    # linear in amplitude through (0.5, 1 + 0.2j) and (1, 0.8 + 0.1j), evaluated at 0.25 mm
+    assert np.allclose(suite.small_signal_response(frf), 1.1 + 0.25j)
+    sub = frf.select([0.5, 1.0])
+    dev = suite.plant_deviations(frf, sub, np.full(3, 1.0 + 0j))
+    assert dev.shape == (3, 3) and np.allclose(dev[-1], 0.1 + 0.25j)
+
+
+def test_repetitive_q_is_robust_on_every_measured_plant(doc, default_frf):
+    """The chosen Q and k_r keep |Q (1 - M T_i)| < 1 for every measured response of the range and
+    the small-signal plant (checked here from the stored design, not from the designer's state)."""
+    from generator import repetitive as rp
+    from generator.ranges import RANGES
+    f = default_frf.freqs_hz
+    for name, r in doc["controllers"].items():
+        rc = r["plugins"]["rc"]
+        des = rp.design(np.array(rc["b_cl"]), np.array(rc["a_cl"]), rc["d"], rc["n"],
+                        q_taps=rc["q_taps"], k_r=rc["k_r"], split=True)
+        lv = r["nominal_plant"]["lvdt_output"]
+        p_fit = np.polyval(lv["num"], 2j * np.pi * f) / np.polyval(lv["den"], 2j * np.pi * f)
+        dev = suite.plant_deviations(default_frf, default_frf.select(RANGES[name]), p_fit)
+        level = rp.robust_rc_level_measured(2 * np.pi * f * r["kfb_z"]["dt"], des, dev)
+        assert level < 1, (name, rc["q_name"], level)
+    # the widest range needs the gentlest learning (the paper: Q = 1 for A-E, milder for F)
+    gains = {n: doc["controllers"][n]["plugins"]["rc"]["k_r"] for n in "AF"}
+    assert gains["F"] < gains["A"]
+
+
 def test_sos_and_polynomial_forms_agree(doc):
     for r in doc["controllers"].values():
         kz = r["kfb_z"]
