@@ -134,8 +134,8 @@ def design_plugins(p_num, p_den, k_num, k_den, wr_num, wr_den, dt: float, n_per_
 
 # Learning gains tried for each Q, largest first: a smaller k_r (eq. 17) shrinks |M T_o| where the
 # feedback loop's uncertainty is large, so a wider-band Q can stay robustly stable; it learns more
-# slowly (F, k_r 0.35 on the default rig: after 40 cycles within 7 % of the RMS after 100) but
-# leaves less error at the cam's upper harmonics than a narrower Q would.
+# slowly (tracking runs until steady state, sim.steady) but leaves less error at the cam's upper
+# harmonics than a narrower Q would.
 K_R_CANDIDATES = (1.0, 0.75, 0.5, 0.35, 0.25)
 
 

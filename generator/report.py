@@ -180,6 +180,12 @@ def table3_md(t3) -> str:
             paper.append(cell(PAPER_TABLE3[s][n]) if s in PAPER_TABLE3 and n in PAPER_TABLE3[s] else "-")
         rows += [ours, paper]
     text = _md_table(["scale"] + names, rows)
+    settles = [r["settle_cycles"] for r in t3["rows"] if r.get("settle_cycles") is not None]
+    if settles:
+        unsteady = [r["case"] for r in t3["rows"] if r.get("steady") is False]
+        text += (f"\n\nEach run recorded after {min(settles)}-{max(settles)} settling cycles, "
+                 + (f"steady state NOT reached in {len(unsteady)} case(s)." if unsteady
+                    else "at steady state (sim/steady.py)."))
     extra = [r for r in t3["rows"] if r not in main]
     lines = []
     for r in extra:

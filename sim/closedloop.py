@@ -101,6 +101,7 @@ class LoopRecord:
     command_m: np.ndarray    # v_3m
     unstable: bool
     reason: str = ""
+    encoder_next_m: float = 0.0   # the reading after the last sample (to continue the run)
 
     @property
     def error_m(self) -> np.ndarray:
@@ -108,15 +109,20 @@ class LoopRecord:
 
 
 def run_loop(rig: Rig, controller: ReferenceController, reference_m: np.ndarray,
-             divergence_m: float = 0.02) -> LoopRecord:
+             divergence_m: float = 0.02, encoder0_m: float = 0.0,
+             check_growth: bool = True) -> LoopRecord:
     """Run the loop for len(reference_m) samples (the reference array must include the preview
-    tail).  Stops early and says why if the loop diverges (a bounded run, a clear verdict)."""
+    tail).  Stops early and says why if the loop diverges (a bounded run, a clear verdict).
+    encoder0_m continues a run (the encoder_next_m of the previous record, rig and controller
+    as it left them); check_growth=False leaves the growing-error verdict to the caller."""
+    from .steady import growing_at_end
+
     ref = np.asarray(reference_m, float)
     p = controller.preview
     n = ref.size - p
     y = np.zeros(n)
     u = np.zeros(n)
-    enc = 0.0
+    enc = float(encoder0_m)
     for k in range(n):
         y[k] = enc                        # the reading at sample k, the one the controller uses
         u[k] = controller.step(ref[k:k + p + 1], enc)
@@ -125,8 +131,6 @@ def run_loop(rig: Rig, controller: ReferenceController, reference_m: np.ndarray,
             why = "end stop hit" if rig.stop_hits else f"|error| > {divergence_m * 1e3:g} mm"
             return LoopRecord(ref[:k + 1], y[:k + 1], u[:k + 1], True, f"diverged at t = {k * rig.dt:.3f} s ({why})")
     # a loop that keeps growing without crossing the bound is also unstable
-    tail = np.abs(ref[:n] - y)[-n // 4:]
-    head = np.abs(ref[:n] - y)[n // 2: n // 2 + n // 4]
-    if tail.size and head.size and np.max(tail) > 5 * max(np.max(head), 20e-6):
-        return LoopRecord(ref[:n], y, u, True, "error growing at the end of the run")
-    return LoopRecord(ref[:n], y, u, False)
+    if check_growth and growing_at_end(ref[:n] - y):
+        return LoopRecord(ref[:n], y, u, True, "error growing at the end of the run", enc)
+    return LoopRecord(ref[:n], y, u, False, "", enc)

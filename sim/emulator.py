@@ -344,6 +344,7 @@ def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None) -> dict:
 
     from .controllers import PLUGIN_NAMES
     from .rigparams import load_rig
+    from .steady import growing_at_end, settle_and_record
     from .tracking import BASELINE, run_case
 
     if case.controller == BASELINE:
@@ -364,24 +365,32 @@ def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None) -> dict:
     configure(emu, names.index(case.controller), plugins)
 
     n = ref.n
-    total = (case.settle_cycles + PAPER_CYCLES) * n
-    preview = model["controllers"][names.index(case.controller)]["ff"]["p"] if "ff" in plugins else 0
-    ref_full = np.resize(np.asarray(ref.samples, float), total + preview)
-    r_next = ref_full[np.minimum(np.arange(1, total + 1), ref_full.size - 1)]
+    cycle = np.asarray(ref.samples, float)
+    state = {"k": 0, "ticks": 0, "reason": 0}
+
+    def run(k_cycles: int):
+        m = k_cycles * n
+        r_next = cycle[(state["k"] + 1 + np.arange(m)) % n]
+        rec = emu.track(r_next)
+        state["k"] += rec["ticks"]
+        state["ticks"] += rec["ticks"]
+        state["reason"] = rec["reason"]
+        why = ""
+        if rec["reason"]:
+            why = f"diverged at t = {(state['ticks'] - 1) * emu.dt:.3f} s ({REASONS[rec['reason']]})"
+        return rec["r_m"] - rec["y_m"], why
+
     t0 = time.perf_counter()
-    rec = emu.track(r_next)
+    st = settle_and_record(run, n, case.settle_cycles, PAPER_CYCLES)
     wall = time.perf_counter() - t0
-    out = {"engine": "c", "sim_s": rec["ticks"] * emu.dt, "wall_s": wall}
-    err = rec["r_m"] - rec["y_m"]
-    if rec["reason"]:
-        k = rec["ticks"] - 1
-        return {"metrics": {}, "unstable": True, "error_m": None,
-                "reason": f"diverged at t = {k * emu.dt:.3f} s ({REASONS[rec['reason']]})", **out}
-    # the reference loop's second verdict (sim.closedloop.run_loop): error still growing at the end
-    tail, head = np.abs(err)[-total // 4:], np.abs(err)[total // 2: total // 2 + total // 4]
-    if tail.size and head.size and np.max(tail) > 5 * max(np.max(head), 20e-6):
+    out = {"engine": "c", "sim_s": state["ticks"] * emu.dt, "wall_s": wall,
+           "settle_cycles": st.settle_cycles, "steady": st.steady}
+    if st.reason:
+        return {"metrics": {}, "unstable": True, "error_m": None, "reason": st.reason, **out}
+    # the reference loop's second verdict (sim.steady.growing_at_end): error still growing
+    if growing_at_end(st.error_m):
         return {"metrics": {}, "unstable": True, "error_m": None,
                 "reason": "error growing at the end of the run", **out}
-    last = err[-PAPER_CYCLES * n:]
+    last = st.error_m[-PAPER_CYCLES * n:]
     return {"metrics": tracking_metrics(last, n, PAPER_CYCLES), "unstable": False, "reason": "",
             "error_m": last, **out}

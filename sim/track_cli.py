@@ -44,7 +44,9 @@ def _common(p) -> None:
     p.add_argument("--cam", help="cam profile CSV with header angle_deg,lift_mm (default: the synthesised lobe)")
     p.add_argument("--rpm", type=float, default=600.0, help="master speed, r/min (N = 120000 / rpm must be an integer)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--settle-cycles", type=int, default=40, help="cycles run before the five recorded ones")
+    p.add_argument("--settle-cycles", type=int, default=None,
+                   help="cycles run before the five recorded ones (default: until steady state, "
+                        "20-300 cycles, see sim/steady.py)")
 
 
 def register(sub) -> None:
@@ -80,7 +82,7 @@ def _inputs(args):
     params = load_rig(args.rig) if args.rig else None
     n = points_per_rev(args.rpm)
     cam = load_cam_csv(args.cam, n) if args.cam else None
-    if args.settle_cycles < 1:
+    if args.settle_cycles is not None and args.settle_cycles < 1:
         raise InputError("--settle-cycles: at least 1")
     return suite, params, cam
 
@@ -122,8 +124,19 @@ def run_track(args: argparse.Namespace) -> int:
     else:
         print(f"{case.label()}: max {m['max_um']:.1f} ({m['max_std_um']:.1f}) um, "
               f"RMS {m['rms_um']:.2f} ({m['rms_std_um']:.2f}) um, "
-              f"cycle-to-cycle {m['c2c_um']:.2f} ({m['c2c_std_um']:.2f}) um")
+              f"cycle-to-cycle {m['c2c_um']:.2f} ({m['c2c_std_um']:.2f}) um"
+              f"{_settled_note(res)}")
     return 0
+
+
+def _settled_note(res: dict) -> str:
+    """', after N settling cycles' and whether the steady-state rule was met."""
+    n = res.get("settle_cycles")
+    if n is None:
+        return ""
+    steady = res.get("steady")
+    tag = "" if steady is None else (" (steady state)" if steady else " (NOT steady: limit reached)")
+    return f", recorded after {n} settling cycles{tag}"
 
 
 def _scale(x: float) -> float:
@@ -132,7 +145,7 @@ def _scale(x: float) -> float:
     return float(x)
 
 
-def table3_cases(names, scales, seed=0, rpm=600.0, settle=40) -> list[TrackingCase]:
+def table3_cases(names, scales, seed=0, rpm=600.0, settle=None) -> list[TrackingCase]:
     """Table III proper, then the pure repetitive baseline and the Fig. 10 ablations (full scale)."""
     cases = [TrackingCase(n, s, ("fb", "rc", "ff"), seed, rpm, settle) for s in scales for n in names]
     cases.append(TrackingCase(BASELINE, 1.0, ("rc",), seed, rpm, settle))
@@ -197,10 +210,15 @@ def format_table3(rows: list[dict], with_paper: bool = True) -> str:
             m = r["metrics"]
             vals = None if r["unstable"] else [m[k] for k in ("max_um", "max_std_um", "rms_um",
                                                                "rms_std_um", "c2c_um", "c2c_std_um")]
-            line = f"scale {s:4g}  {n}: {cell(vals)}"
+            line = f"scale {s:4g}  {n}: {cell(vals)}{' *' if r.get('steady') is False else ''}"
             if with_paper and s in PAPER_TABLE3 and n in PAPER_TABLE3[s]:
                 line += f"   | paper {cell(PAPER_TABLE3[s][n])}"
             lines.append(line)
+    settles = [r["settle_cycles"] for r in rows if r.get("settle_cycles") is not None]
+    if settles:
+        lines.append(f"recorded after {min(settles)}-{max(settles)} settling cycles"
+                     + ("; * = steady state not reached" if any(r.get("steady") is False for r in rows)
+                        else ("" if any(r.get("steady") is None for r in rows) else " (steady state)")))
     extra = [r for r in rows if r not in table]
     if extra:
         lines.append("Baseline and Fig. 10 ablations (full scale):")

@@ -9,6 +9,7 @@ from generator.metrics import PAPER_CYCLES, tracking_metrics
 
 from .closedloop import LoopRecord, ReferenceController, run_loop
 from .rig import Rig
+from .steady import growing_at_end, settle_and_record
 
 
 @dataclass
@@ -17,6 +18,8 @@ class TrackingResult:
     cycles_run: int
     record: LoopRecord
     n_per_cycle: int
+    settle_cycles: int = 0
+    steady: bool | None = None     # steady state reached (None: fixed settling time)
 
     @property
     def unstable(self) -> bool:
@@ -27,21 +30,37 @@ class TrackingResult:
 
 
 def track(rig: Rig, controller: ReferenceController, reference_cycle_m: np.ndarray,
-          settle_cycles: int = 40, n_cycles: int = PAPER_CYCLES) -> TrackingResult:
-    """Track a periodic reference (one cycle given) for settle_cycles + n_cycles cycles.
-
-    The paper records five cycles "after the control system reached its steady state"; the
-    repetitive memory needs tens of cycles to converge, so the default settles for 40 (4 s).
-    """
+          settle_cycles: int | None = None, n_cycles: int = PAPER_CYCLES) -> TrackingResult:
+    """Track a periodic reference (one cycle given) until steady state (sim.steady; or for
+    settle_cycles cycles when given), then record n_cycles cycles: the paper's protocol."""
     n = int(reference_cycle_m.size)
-    total = (settle_cycles + n_cycles) * n
-    ref = np.resize(np.asarray(reference_cycle_m, float), total + controller.preview)
+    cycle = np.asarray(reference_cycle_m, float)
+    p = controller.preview
     controller.reset()
-    rec = run_loop(rig, controller, ref)
+    parts: list[LoopRecord] = []
+    state = {"k": 0, "enc": 0.0}
+
+    def run(k_cycles: int):
+        m = k_cycles * n
+        ref = cycle[(state["k"] + np.arange(m + p)) % n]
+        rec = run_loop(rig, controller, ref, encoder0_m=state["enc"], check_growth=False)
+        parts.append(rec)
+        state["k"] += rec.position_m.size
+        state["enc"] = rec.encoder_next_m
+        return rec.error_m, rec.reason if rec.unstable else ""
+
+    st = settle_and_record(run, n, settle_cycles, n_cycles)
+    rec = LoopRecord(np.concatenate([r.reference_m for r in parts]),
+                     np.concatenate([r.position_m for r in parts]),
+                     np.concatenate([r.command_m for r in parts]), bool(st.reason), st.reason,
+                     state["enc"])
+    if not rec.unstable and growing_at_end(rec.error_m):
+        rec = LoopRecord(rec.reference_m, rec.position_m, rec.command_m, True,
+                         "error growing at the end of the run", rec.encoder_next_m)
     if rec.unstable:
-        return TrackingResult({}, rec.reference_m.size // n, rec, n)
+        return TrackingResult({}, rec.reference_m.size // n, rec, n, st.settle_cycles, st.steady)
     return TrackingResult(tracking_metrics(rec.error_m[-n_cycles * n:], n, n_cycles),
-                          settle_cycles + n_cycles, rec, n)
+                          st.settle_cycles + n_cycles, rec, n, st.settle_cycles, st.steady)
 
 
 BASELINE = "RC0"          # controller name of the pure repetitive baseline (not a suite entry)
@@ -56,7 +75,7 @@ class TrackingCase:
     plugins: tuple = ("fb", "rc", "ff")
     seed: int = 0
     rpm: float = 600.0
-    settle_cycles: int = 40
+    settle_cycles: int | None = None     # None: until steady state (sim.steady)
 
     def label(self) -> str:
         return f"{self.controller} x{self.scale:g} {'+'.join(self.plugins)}"
@@ -78,4 +97,5 @@ def run_case(suite: dict, case: TrackingCase, rig_params=None, cam_profile_m=Non
         ctrl = reference_controller(suite["controllers"][case.controller], case.plugins, ref.n)
     res = track(Rig(rig_params, seed=case.seed), ctrl, ref.samples, settle_cycles=case.settle_cycles)
     return {"metrics": res.metrics, "unstable": res.unstable, "reason": res.record.reason,
-            "error_m": res.last_cycles_error_m() if not res.unstable else None}
+            "error_m": res.last_cycles_error_m() if not res.unstable else None,
+            "settle_cycles": res.settle_cycles, "steady": res.steady}

@@ -28,6 +28,7 @@ def test_c_engine_agrees_with_python_reference(default_suite, case):
         rel = abs(out["metrics"][k] - ref["metrics"][k]) / max(abs(ref["metrics"][k]), 1e-12)
         assert rel < 0.01, f"{case.label()} {k}: C {out['metrics'][k]:.4f} vs Python {ref['metrics'][k]:.4f} um"
     assert out["error_m"].shape == ref["error_m"].shape
+    assert (out["settle_cycles"], out["steady"]) == (ref["settle_cycles"], ref["steady"])
     speed = out["sim_s"] / out["wall_s"]
     print(f"{case.label()}: {speed:.0f}x real time")
     assert speed > 10          # the aim is >= 200x on an idle core; this only catches a Python loop
