@@ -110,11 +110,12 @@ class LoopRecord:
 
 def run_loop(rig: Rig, controller: ReferenceController, reference_m: np.ndarray,
              divergence_m: float = 0.02, encoder0_m: float = 0.0,
-             check_growth: bool = True) -> LoopRecord:
+             check_growth: bool = True, k0: int = 0) -> LoopRecord:
     """Run the loop for len(reference_m) samples (the reference array must include the preview
     tail).  Stops early and says why if the loop diverges (a bounded run, a clear verdict).
     encoder0_m continues a run (the encoder_next_m of the previous record, rig and controller
-    as it left them); check_growth=False leaves the growing-error verdict to the caller."""
+    as it left them; k0 samples already run, for the time in the verdict); check_growth=False
+    leaves the growing-error verdict to the caller."""
     from .steady import growing_at_end
 
     ref = np.asarray(reference_m, float)
@@ -129,7 +130,7 @@ def run_loop(rig: Rig, controller: ReferenceController, reference_m: np.ndarray,
         enc = rig.step(u[k]).encoder_m    # reading at sample k + 1
         if not np.isfinite(enc) or abs(enc - ref[min(k + 1, ref.size - 1)]) > divergence_m or rig.stop_hits:
             why = "end stop hit" if rig.stop_hits else f"|error| > {divergence_m * 1e3:g} mm"
-            return LoopRecord(ref[:k + 1], y[:k + 1], u[:k + 1], True, f"diverged at t = {k * rig.dt:.3f} s ({why})")
+            return LoopRecord(ref[:k + 1], y[:k + 1], u[:k + 1], True, f"diverged at t = {(k0 + k) * rig.dt:.3f} s ({why})")
     # a loop that keeps growing without crossing the bound is also unstable
     if check_growth and growing_at_end(ref[:n] - y):
         return LoopRecord(ref[:n], y, u, True, "error growing at the end of the run", enc)

@@ -366,24 +366,22 @@ def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None) -> dict:
 
     n = ref.n
     cycle = np.asarray(ref.samples, float)
-    state = {"k": 0, "ticks": 0, "reason": 0}
+    state = {"k": 0}
 
     def run(k_cycles: int):
         m = k_cycles * n
         r_next = cycle[(state["k"] + 1 + np.arange(m)) % n]
         rec = emu.track(r_next)
         state["k"] += rec["ticks"]
-        state["ticks"] += rec["ticks"]
-        state["reason"] = rec["reason"]
         why = ""
         if rec["reason"]:
-            why = f"diverged at t = {(state['ticks'] - 1) * emu.dt:.3f} s ({REASONS[rec['reason']]})"
+            why = f"diverged at t = {(state['k'] - 1) * emu.dt:.3f} s ({REASONS[rec['reason']]})"
         return rec["r_m"] - rec["y_m"], why
 
     t0 = time.perf_counter()
     st = settle_and_record(run, n, case.settle_cycles, PAPER_CYCLES)
     wall = time.perf_counter() - t0
-    out = {"engine": "c", "sim_s": state["ticks"] * emu.dt, "wall_s": wall,
+    out = {"engine": "c", "sim_s": state["k"] * emu.dt, "wall_s": wall,
            "settle_cycles": st.settle_cycles, "steady": st.steady}
     if st.reason:
         return {"metrics": {}, "unstable": True, "error_m": None, "reason": st.reason, **out}

@@ -43,7 +43,7 @@ def track(rig: Rig, controller: ReferenceController, reference_cycle_m: np.ndarr
     def run(k_cycles: int):
         m = k_cycles * n
         ref = cycle[(state["k"] + np.arange(m + p)) % n]
-        rec = run_loop(rig, controller, ref, encoder0_m=state["enc"], check_growth=False)
+        rec = run_loop(rig, controller, ref, encoder0_m=state["enc"], check_growth=False, k0=state["k"])
         parts.append(rec)
         state["k"] += rec.position_m.size
         state["enc"] = rec.encoder_next_m
