@@ -31,12 +31,15 @@ def test_phase_at_100hz_falls_with_amplitude(default_frf):
     assert np.all(np.diff(at100) < 0)
 
 
-def test_larger_amplitudes_roll_off_sooner(default_frf):
-    """The valve's pilot stage saturates sooner at larger drive: above the bandwidth the
-    magnitude falls and the phase drops faster the larger the amplitude."""
+def test_larger_amplitudes_larger_peaks_sharper_phase_drop(default_frf):
+    """Sec. III: 'the larger input amplitude ranges correspond to larger magnitude peaks and
+    sharper phase drops'.  Out of the overlapped spool's null the loop gain rises, so the
+    analog loop's resonant peak grows with amplitude, and the phase above it falls faster."""
     f = default_frf.freqs_hz
     mag = 20 * np.log10(np.abs(default_frf.response))
     ph = np.unwrap(np.angle(default_frf.response), axis=1)
-    at200 = [np.interp(np.log(200.0), np.log(f), row) for row in mag]
+    peaks_db = mag.max(axis=1)
+    assert np.all(np.diff(peaks_db) > 0)
+    assert peaks_db[-1] - peaks_db[0] >= 0.5
     ph150 = [np.interp(np.log(150.0), np.log(f), row) for row in ph]
-    assert np.all(np.diff(at200) < 0) and np.all(np.diff(ph150) < 0)
+    assert np.all(np.diff(ph150) < 0)

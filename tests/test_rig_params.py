@@ -28,7 +28,7 @@ def _variant(tmp_path, pattern, repl):
     (r"^mass = .*$", "", "[actuator] mass: missing"),
     (r'^schema = .*$', 'schema = "other/9"', "schema must be"),
     (r"^\[encoder\]", "[encoder]\nresolutoin = { value = 1, unit = \"m\", source = \"x\" }", "unknown parameter"),
-    (r"^mass = \{ value = 8.0", "mass = { value = nan", "finite number"),
+    (r"^mass = \{ value = 9.5", "mass = { value = nan", "finite number"),
 ])
 def test_broken_rig_files_name_the_place(tmp_path, pattern, repl, expect):
     path = _variant(tmp_path, pattern, repl)
@@ -38,5 +38,5 @@ def test_broken_rig_files_name_the_place(tmp_path, pattern, repl, expect):
 
 
 def test_other_rig_files_change_the_model(tmp_path):
-    path = _variant(tmp_path, r"^mass = \{ value = 8.0", "mass = { value = 9.5")
-    assert load_rig(path).values["actuator_mass"] == 9.5
+    path = _variant(tmp_path, r"^mass = \{ value = 9.5", "mass = { value = 8.0")
+    assert load_rig(path).values["actuator_mass"] == 8.0

@@ -20,9 +20,9 @@ pytestmark = pytest.mark.filterwarnings("ignore::ResourceWarning")
 
 
 @pytest.fixture(scope="module")
-def board():
+def board(default_suite_file):
     from test_supervisor_board import start_board
-    b = start_board()
+    b = start_board(default_suite_file)
     yield b
     b.stop()
 

@@ -100,8 +100,11 @@ class _Board:
         self.cut, self.stop = cut, stop
 
 
-def start_board() -> _Board:
-    """`hydracam emulate --serve` in a subprocess (its CPU is not the supervisor's), on a symlink."""
+def start_board(suite_path=None, controllers=("A", "C", "F")) -> _Board:
+    """`hydracam emulate --serve` in a subprocess (its CPU is not the supervisor's), on a symlink.
+
+    suite_path: a designed suite (the default rig's, so its controllers track the default rig);
+    without it, the hand-made test suite of fw_fixtures."""
     try:
         import sim.realtime  # noqa: F401
     except ModuleNotFoundError:
@@ -113,9 +116,13 @@ def start_board() -> _Board:
     from pathlib import Path
 
     from fw_fixtures import make_suite
-    suite = make_suite(("A", "C", "F"))
     tmp = Path(tempfile.mkdtemp(prefix="hcsv-"))
-    (tmp / "suite.json").write_text(json.dumps(suite, sort_keys=True))
+    if suite_path is None:
+        suite = make_suite(tuple(controllers))
+        (tmp / "suite.json").write_text(json.dumps(suite, sort_keys=True))
+    else:
+        suite = json.loads(Path(suite_path).read_text())
+        (tmp / "suite.json").write_text(Path(suite_path).read_text())
     link = str(tmp / "board")
     box = {}
     lock = threading.Lock()
@@ -124,7 +131,8 @@ def start_board() -> _Board:
         if os.path.lexists(link):
             os.unlink(link)
         p = subprocess.Popen([sys.executable, "-m", "generator.cli", "emulate", "--serve",
-                              "--suite", str(tmp / "suite.json"), "--port", link],
+                              "--suite", str(tmp / "suite.json"), "--port", link,
+                              "--controllers", ",".join(controllers)],
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         line = p.stdout.readline()                    # "emulating A,C,F on ...": it is up
         if not line.startswith("emulating"):
@@ -151,7 +159,7 @@ def start_board() -> _Board:
         with lock:
             kill()
     launch()
-    b = _Board(link, sorted(suite["controllers"]), suite["content_hash"], cut, stop)
+    b = _Board(link, sorted(controllers), suite["content_hash"], cut, stop)
     b.kind = "realtime"
     return b
 
