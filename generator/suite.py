@@ -73,20 +73,20 @@ def controller_record(Kz: hinf.Ss) -> tuple[dict, list]:
     return ({"num": _list(num), "den": _list(den), "dt": Kz.dt}, [_list(s) for s in sos])
 
 
-SMALL_SIGNAL_FRACTION = 0.5
-"""Amplitude of the small-signal plant, as a fraction of the smallest sweep's."""
+SMALL_SIGNAL_FRACTION = 0.0
+"""Amplitude of the small-signal plant, as a fraction of the smallest sweep's (0: the limit)."""
 
 
 def small_signal_response(frf: FrfSet) -> np.ndarray:
     """The plant below the smallest sweep: the two smallest sweeps extrapolated linearly in
-    amplitude to SMALL_SIGNAL_FRACTION of the smallest.
+    amplitude to SMALL_SIGNAL_FRACTION of the smallest (to zero amplitude by default).
 
-    A scaled-down cam moves the valve less than the smallest sweep does; there the hydraulic mode
-    is less damped (the valve's flow-pressure coefficient grows with its opening), so a repetitive
-    loop checked only at the measured amplitudes can still ring.  Half-way, not to zero: below the
-    smallest sweep the leakage, not the opening, sets that damping and the linear trend overstates
-    the change (on the default rig the 0.25 mm and 0.1 mm responses agree within 0.1 dB at the
-    280 Hz mode; the half-way extrapolation is within 0.2 dB of them, the one to zero 0.8 dB off)."""
+    A scaled-down cam moves the valve less than the smallest sweep does: deeper in the spool's
+    null, where the flow gain is lower and the hydraulic mode less damped, so a repetitive loop
+    checked only at the measured amplitudes can still ring there.  On the default rig the
+    extrapolation is within 17 % of the measured 0.25 mm response where |P| > 0.1 (the 0.5 mm
+    response is 33 % off); at 0.1 mm both are far off (65 % and 83 %), so it is an estimate of
+    the direction the plant moves, not a model of it."""
     a1, a2 = frf.amplitudes_mm[0], frf.amplitudes_mm[1]
     p1, p2 = frf.response[0], frf.response[1]
     return p1 - (1.0 - SMALL_SIGNAL_FRACTION) * a1 * (p2 - p1) / (a2 - a1)

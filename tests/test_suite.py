@@ -36,16 +36,16 @@ def test_full_design_meets_its_conditions(doc):
     assert c["F"]["break_frequency_rad_s"] < c["A"]["break_frequency_rad_s"]
 
 
-def test_small_signal_plant_is_the_half_way_extrapolation():
+def test_small_signal_plant_is_the_extrapolation_to_zero_amplitude():
     from sim.frf import FrfSet
     f = np.array([1.0, 10.0, 100.0])
     frf = FrfSet(np.array([0.5, 1.0, 2.0]), f, np.array([np.full(3, 1.0 + 0.2j), np.full(3, 0.8 + 0.1j),
                                                           np.full(3, 0.1 + 0j)]))
-    # linear in amplitude through (0.5, 1 + 0.2j) and (1, 0.8 + 0.1j), evaluated at 0.25 mm
-    assert np.allclose(suite.small_signal_response(frf), 1.1 + 0.25j)
+    # linear in amplitude through (0.5, 1 + 0.2j) and (1, 0.8 + 0.1j), evaluated at 0 mm
+    assert np.allclose(suite.small_signal_response(frf), 1.2 + 0.3j)
     sub = frf.select([0.5, 1.0])
     dev = suite.plant_deviations(frf, sub, np.full(3, 1.0 + 0j))
-    assert dev.shape == (3, 3) and np.allclose(dev[-1], 0.1 + 0.25j)
+    assert dev.shape == (3, 3) and np.allclose(dev[-1], 0.2 + 0.3j)
 
 
 def test_repetitive_q_is_robust_on_every_measured_plant(doc, default_frf):
