@@ -8,7 +8,6 @@ sequence, which is exact for a band-limited profile.
 """
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from fractions import Fraction
@@ -16,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.csvrows import numeric_rows
 from sim.errors import InputError
 
 FS_HZ = 2000.0                      # controller sampling rate (paper Sec. VI)
@@ -183,21 +183,7 @@ def load_cam_csv(path, n: int = 200, max_harmonic: int | None = None) -> np.ndar
         raise InputError(f"{path}: cannot open cam file ({exc.strerror})") from None
     angles, lifts, linenos = [], [], []
     with fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None:
-            raise InputError(f"{path}: empty file; expected header {','.join(CSV_HEADER)}")
-        if tuple(h.strip().lstrip("\ufeff") for h in header) != CSV_HEADER:
-            raise InputError(f"{path}: row 1: header must be {','.join(CSV_HEADER)}, found {','.join(header)}")
-        for lineno, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            if len(row) != 2:
-                raise InputError(f"{path}: row {lineno}: expected 2 columns, found {len(row)}")
-            try:
-                ang, lift = float(row[0]), float(row[1])
-            except ValueError:
-                raise InputError(f"{path}: row {lineno}: not a number in {','.join(row)}") from None
+        for lineno, (ang, lift), row in numeric_rows(fh, path, CSV_HEADER, strip_bom=True):
             if not (math.isfinite(ang) and math.isfinite(lift)):
                 raise InputError(f"{path}: row {lineno}: NaN or infinite value in {','.join(row)}")
             if angles and ang <= angles[-1]:

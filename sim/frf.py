@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .csvrows import numeric_rows
 from .errors import InputError
 
 CSV_HEADER = ("amplitude_mm", "frequency_hz", "real", "imag")
@@ -67,21 +68,7 @@ def read_csv(path: str | Path) -> FrfSet:
         raise InputError(f"{path}: cannot open FRF file ({exc.strerror})") from None
     rows: dict[float, list[tuple[float, complex]]] = {}
     with fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None:
-            raise InputError(f"{path}: empty file; expected header {','.join(CSV_HEADER)}")
-        if tuple(h.strip() for h in header) != CSV_HEADER:
-            raise InputError(f"{path}: row 1: header must be {','.join(CSV_HEADER)}, found {','.join(header)}")
-        for lineno, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            if len(row) != 4:
-                raise InputError(f"{path}: row {lineno}: expected 4 columns, found {len(row)}")
-            try:
-                amp, f, re_, im = (float(c) for c in row)
-            except ValueError:
-                raise InputError(f"{path}: row {lineno}: not a number in {','.join(row)}") from None
+        for lineno, (amp, f, re_, im), row in numeric_rows(fh, path, CSV_HEADER):
             if not all(math.isfinite(v) for v in (amp, f, re_, im)):
                 raise InputError(f"{path}: row {lineno}: non-finite value in {','.join(row)}")
             if amp <= 0:
