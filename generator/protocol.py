@@ -54,6 +54,15 @@ class Field:
         return _CTYPE[self.type]
 
 
+def _offsets(fields) -> list[int]:
+    """Byte offset of each field in a packed little-endian layout."""
+    out, o = [], 0
+    for f in fields:
+        out.append(o)
+        o += f.size
+    return out
+
+
 @dataclass(frozen=True)
 class Message:
     id: int
@@ -82,19 +91,11 @@ class Message:
 
     @property
     def offsets(self) -> list[int]:
-        out, o = [], 0
-        for f in self.fields:
-            out.append(o)
-            o += f.size
-        return out
+        return _offsets(self.fields)
 
     @property
     def record_offsets(self) -> list[int]:
-        out, o = [], 0
-        for f in self.record:
-            out.append(o)
-            o += f.size
-        return out
+        return _offsets(self.record)
 
     def layout(self) -> str:
         rec = ",".join(f"{f.name}:{f.type}" for f in self.record)
