@@ -137,21 +137,20 @@ def design_plugins(p_num, p_den, k_num, k_den, wr_num, wr_den, dt: float, n_per_
 # until steady state, sim.steady), but the memory loop also amplifies the non-repeating error (pump
 # ripple, noise): with M T_o = k_r its power gain is 2 / (2 - k_r), 3 dB at k_r = 1 and 1.2 dB at
 # 0.5, which costs twice the learning time.  On the default rig this takes F at full scale from
-# 16/5.0/4.8 to 14/3.6/3.4 um and the cycle-to-cycle variation of every Table III cell below the
+# 16/5.0/4.8 to 14/3.7/3.4 um and the cycle-to-cycle variation of every Table III cell below the
 # paper's.  A smaller k_r also shrinks |M T_o| where the loop's uncertainty is large, so a
 # wider-band Q can stay robustly stable.
 K_R_CANDIDATES = (0.5, 0.35, 0.25)
 
 
-def _level(omega, des, m_cl, dev):
-    """Robust-stability level of one candidate: per measured plant where measured, bound elsewhere."""
-    if dev is None:
-        return repetitive.robust_rc_level(omega, des, m_cl)
-    inside = np.all(np.isfinite(dev), axis=0)
-    lv_meas = repetitive.robust_rc_level_measured(omega[inside], des, dev[:, inside])
-    lv_bound = (repetitive.robust_rc_level(omega[~inside], des, np.asarray(m_cl)[~inside])
-                if np.any(~inside) else 0.0)
-    return max(lv_meas, lv_bound)
+def _level_profile(omega, des, m_cl, dev) -> np.ndarray:
+    """Robust-stability level of one candidate at each frequency: per measured plant where
+    measured, the W_r bound elsewhere."""
+    lv = repetitive.robust_rc_profile(omega, des, m_cl)
+    if dev is not None:
+        inside = np.all(np.isfinite(dev), axis=0)
+        lv[inside] = repetitive.robust_rc_profile_measured(np.asarray(omega)[inside], des, dev[:, inside])
+    return lv
 
 
 def _choose_q(b_cl, a_cl, d, n, k_r, omega, m_cl, dt, dev=None):
@@ -170,19 +169,13 @@ def _choose_q(b_cl, a_cl, d, n, k_r, omega, m_cl, dt, dev=None):
     for name, taps in repetitive.Q_CANDIDATES:
         for g in gains:
             des = repetitive.design(b_cl, a_cl, d, n, q_taps=taps, k_r=g, split=True)
-            level = _level(omega, des, m_cl, dev)
+            profile = _level_profile(omega, des, m_cl, dev)
+            level = float(np.max(profile))
             if level < 1.0:
                 return des, name if g == 1.0 else f"{name}, k_r {g:g}", level
         if best is None or level < best[1]:
-            best = (name, level, des)
-    w = np.asarray(omega, float)
-    mt = best[2].m(w) * best[2].t_o(w)
-    lv = np.abs(best[2].q(w)) * (np.abs(1 - mt) + np.abs(mt) * np.asarray(m_cl, float))
-    if dev is not None:
-        inside = np.all(np.isfinite(dev), axis=0)
-        lv[inside] = np.max(np.abs(best[2].q(w[inside]) * (1 - mt[inside] * (1 + dev[:, inside])
-                                                             / (1 + dev[:, inside] * best[2].t_o(w[inside])))), axis=0)
-    f_hz = w[int(np.argmax(lv))] / (2 * np.pi * dt)
+            best = (name, level, profile)
+    f_hz = np.asarray(omega, float)[int(np.argmax(best[2]))] / (2 * np.pi * dt)
     raise ValueError(f"no zero-phase Q makes the repetitive loop robustly stable (best {best[0]}: "
                      f"level {best[1]:.3g} at {f_hz:.0f} Hz, needs < 1); the feedback design leaves "
                      "too little margin")

@@ -133,9 +133,14 @@ def robust_rc_level(omega, des: "RepetitiveDesign", m_cl) -> float:
     roots outside the circle if |Q (1 - M T)| < 1 (small gain); this is its worst case.  Since
     0 <= M T_o <= 1, (18) implies it; it is the sharper check an integrator can use.
     """
+    return float(np.max(robust_rc_profile(omega, des, m_cl)))
+
+
+def robust_rc_profile(omega, des: "RepetitiveDesign", m_cl) -> np.ndarray:
+    """|Q| (|1 - M T_o| + |M T_o| M_cl) at each frequency (robust_rc_level is its maximum)."""
     w = np.asarray(omega, float)
     mt = des.m(w) * des.t_o(w)
-    return float(np.max(np.abs(des.q(w)) * (np.abs(1 - mt) + np.abs(mt) * np.asarray(m_cl, float))))
+    return np.abs(des.q(w)) * (np.abs(1 - mt) + np.abs(mt) * np.asarray(m_cl, float))
 
 
 def robust_rc_level_measured(omega, des: "RepetitiveDesign", deltas) -> float:
@@ -147,11 +152,16 @@ def robust_rc_level_measured(omega, des: "RepetitiveDesign", deltas) -> float:
     bound |W S_o| / (1 - |W T_o|), which assumes every phase of delta and, where the swept-sine
     responses differ by 0.5-0.8 at 200-300 Hz, forbids learning what the cam needs there.
     """
+    return float(np.max(robust_rc_profile_measured(omega, des, deltas)))
+
+
+def robust_rc_profile_measured(omega, des: "RepetitiveDesign", deltas) -> np.ndarray:
+    """max over the measured plants of |Q (1 - M T_i)| at each frequency."""
     w = np.asarray(omega, float)
     dl = np.atleast_2d(np.asarray(deltas, complex))
     t = des.t_o(w)
     t_i = t * (1 + dl) / (1 + dl * t)
-    return float(np.max(np.abs(des.q(w) * (1 - des.m(w) * t_i))))
+    return np.max(np.abs(des.q(w) * (1 - des.m(w) * t_i)), axis=0)
 
 
 @dataclass(frozen=True)
