@@ -161,7 +161,7 @@ def table2_md(val) -> str:
 
 
 def table3_md(t3) -> str:
-    from sim.track_cli import PAPER_TABLE3, is_table3_cell
+    from sim.track_cli import PAPER_TABLE3, is_table3_cell, settling_summary
     from sim.tracking import BASELINE
 
     def cell(m):
@@ -176,16 +176,14 @@ def table3_md(t3) -> str:
             r = next(x for x in main if x["case"]["scale"] == s and x["case"]["controller"] == n)
             m = r["metrics"]
             ours.append("unstable" if r["unstable"] else cell([m["max_um"], m["max_std_um"], m["rms_um"],
-                                                               m["rms_std_um"], m["c2c_um"], m["c2c_std_um"]]))
+                                                               m["rms_std_um"], m["c2c_um"], m["c2c_std_um"]])
+                        + (" *" if r.get("steady") is False else ""))
             paper.append(cell(PAPER_TABLE3[s][n]) if s in PAPER_TABLE3 and n in PAPER_TABLE3[s] else "-")
         rows += [ours, paper]
     text = _md_table(["scale"] + names, rows)
-    settles = [r["settle_cycles"] for r in t3["rows"] if r.get("settle_cycles") is not None]
-    if settles:
-        unsteady = [r["case"] for r in t3["rows"] if r.get("steady") is False]
-        text += (f"\n\nEach run recorded after {min(settles)}-{max(settles)} settling cycles, "
-                 + (f"steady state NOT reached in {len(unsteady)} case(s)." if unsteady
-                    else "at steady state (sim/steady.py)."))
+    settling = settling_summary(t3["rows"])
+    if settling:
+        text += f"\n\nEach run {settling} (sim/steady.py)."
     extra = [r for r in t3["rows"] if r not in main]
     lines = []
     for r in extra:

@@ -43,7 +43,7 @@ class Settled:
     error_m: np.ndarray      # every sample run, settling and recorded cycles
     settle_cycles: int       # cycles before the recorded ones
     steady: bool | None      # the rule was met (None: a fixed settling time was asked for)
-    reason: str              # why the run stopped early ("" if it did not)
+    reason: str              # why the run failed: stopped early or error growing ("" if neither)
 
 
 RunCycles = Callable[[int], tuple]
@@ -52,7 +52,8 @@ RunCycles = Callable[[int], tuple]
 
 def settle_and_record(run: RunCycles, n: int, fixed_cycles: int | None = None,
                       n_record: int = PAPER_CYCLES) -> Settled:
-    """Run to steady state (or fixed_cycles), then n_record more cycles; stops at a failure."""
+    """Run to steady state (or fixed_cycles), then n_record more cycles; stops at a failure, and
+    a run whose error is still growing at the end is a failure too (growing_at_end)."""
     parts: list[np.ndarray] = []
 
     def step(k: int) -> str:
@@ -78,6 +79,8 @@ def settle_and_record(run: RunCycles, n: int, fixed_cycles: int | None = None,
             return done(settle, False, why)
         steady = is_steady(cycle_rms(np.concatenate(parts), n))
     why = step(n_record)
+    if not why and growing_at_end(np.concatenate(parts)):
+        why = "error growing at the end of the run"
     return done(settle, steady, why)
 
 

@@ -190,6 +190,19 @@ def run_table3_cases(suite_path, cases, rig_path=None, cam_path=None, engine="py
     return [{"case": asdict(c), **out[c]} for c in cases]
 
 
+def settling_summary(rows: list[dict]) -> str:
+    """'recorded after a-b settling cycles' and whether every run reached steady state ('' when
+    the rows do not say); the cells that did not are marked * in the tables."""
+    settles = [r["settle_cycles"] for r in rows if r.get("settle_cycles") is not None]
+    if not settles:
+        return ""
+    unsteady = sum(r.get("steady") is False for r in rows)
+    fixed = any(r.get("steady") is None for r in rows)
+    tail = (f"; steady state not reached in {unsteady} case(s), marked *" if unsteady
+            else ("" if fixed else " (steady state)"))
+    return f"recorded after {min(settles)}-{max(settles)} settling cycles{tail}"
+
+
 def is_table3_cell(row: dict) -> bool:
     """A Table III proper case (all plug-ins, a suite controller), not the baseline or an ablation."""
     return tuple(row["case"]["plugins"]) == ("fb", "rc", "ff") and row["case"]["controller"] != BASELINE
@@ -214,11 +227,9 @@ def format_table3(rows: list[dict], with_paper: bool = True) -> str:
             if with_paper and s in PAPER_TABLE3 and n in PAPER_TABLE3[s]:
                 line += f"   | paper {cell(PAPER_TABLE3[s][n])}"
             lines.append(line)
-    settles = [r["settle_cycles"] for r in rows if r.get("settle_cycles") is not None]
-    if settles:
-        lines.append(f"recorded after {min(settles)}-{max(settles)} settling cycles"
-                     + ("; * = steady state not reached" if any(r.get("steady") is False for r in rows)
-                        else ("" if any(r.get("steady") is None for r in rows) else " (steady state)")))
+    settling = settling_summary(rows)
+    if settling:
+        lines.append(settling)
     extra = [r for r in rows if r not in table]
     if extra:
         lines.append("Baseline and Fig. 10 ablations (full scale):")

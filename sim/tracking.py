@@ -9,7 +9,7 @@ from generator.metrics import PAPER_CYCLES, tracking_metrics
 
 from .closedloop import LoopRecord, ReferenceController, run_loop
 from .rig import Rig
-from .steady import growing_at_end, settle_and_record
+from .steady import settle_and_record
 
 
 @dataclass
@@ -54,9 +54,6 @@ def track(rig: Rig, controller: ReferenceController, reference_cycle_m: np.ndarr
                      np.concatenate([r.position_m for r in parts]),
                      np.concatenate([r.command_m for r in parts]), bool(st.reason), st.reason,
                      state["enc"])
-    if not rec.unstable and growing_at_end(rec.error_m):
-        rec = LoopRecord(rec.reference_m, rec.position_m, rec.command_m, True,
-                         "error growing at the end of the run", rec.encoder_next_m)
     if rec.unstable:
         return TrackingResult({}, rec.reference_m.size // n, rec, n, st.settle_cycles, st.steady)
     return TrackingResult(tracking_metrics(rec.error_m[-n_cycles * n:], n, n_cycles),
