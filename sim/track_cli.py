@@ -130,7 +130,7 @@ def run_track(args: argparse.Namespace) -> int:
 
 
 def _settled_note(res: dict) -> str:
-    """', after N settling cycles' and whether the steady-state rule was met."""
+    """', recorded after N settling cycles' and whether the steady-state rule was met."""
     n = res.get("settle_cycles")
     if n is None:
         return ""
