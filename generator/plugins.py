@@ -128,9 +128,15 @@ def design_plugins(p_num, p_den, k_num, k_den, wr_num, wr_den, dt: float, n_per_
             raise ValueError("measured deviations need their frequencies (m_freqs_hz)")
         dev = measured_deviation_on_grid(omega, dt, m_freqs_hz, deltas)
     rc, q_name, level = _choose_q(b_cl, a_cl, d, n_per_rev, k_r, omega, m_cl, dt, dev)
-    ff = zpetc.from_discrete_tf(p_num, p_den)
+    ff = zpetc.from_discrete_tf(p_num, p_den, slow_real_max=ZPETC_SLOW_REAL_MAX)
     return PluginDesign(rc, q_name, 1.0 - level, ff, float(np.max(m_cl[np.isfinite(m_cl)])))
 
+
+# Slow real plant zeros (the null-flow dipole of the fit, fitting.NULL_ZERO: s = -2 pi 10-20 Hz, z =
+# 0.94-0.97) are cancelled by the feedforward, not mirrored: the inverse is a first-order recursion
+# with the same time constant, and mirroring one at z = 0.96 would make the ZPETC gain error
+# |B^u|^2 / B^u(1)^2 reach (1.96 / 0.04)^2 = 2400 at Nyquist.
+ZPETC_SLOW_REAL_MAX = 0.99
 
 # Learning gains tried for each Q, largest first.  The paper's M (b = (sum |b_i|)^2) is k_r = 1;
 # we start at 0.5.  At steady state the repeatable error is learned whatever k_r (tracking runs

@@ -64,8 +64,9 @@ class ZpetcDesign:
         return self.p_o(omega) * self.k_ff(omega)
 
 
-def design(b, a, d: int, max_radius: float = 0.95, min_dist_minus1: float = 0.5) -> ZpetcDesign:
-    """ZPETC for P_o = z^-d B / A (ascending z^-1 coefficients)."""
+def design(b, a, d: int, max_radius: float = 0.95, min_dist_minus1: float = 0.5,
+           slow_real_max: float | None = None) -> ZpetcDesign:
+    """ZPETC for P_o = z^-d B / A (ascending z^-1 coefficients); slow_real_max as in split_zeros."""
     b = np.atleast_1d(np.asarray(b, float))
     a = np.atleast_1d(np.asarray(a, float))
     if a.size == 0 or a[0] == 0:
@@ -73,7 +74,7 @@ def design(b, a, d: int, max_radius: float = 0.95, min_dist_minus1: float = 0.5)
     if int(d) != d or d < 0:
         raise ValueError(f"delay d must be a non-negative integer, got {d}")
     b, a = b / a[0], a / a[0]
-    b_a, b_u = split_zeros(b, max_radius, min_dist_minus1)
+    b_a, b_u = split_zeros(b, max_radius, min_dist_minus1, slow_real_max)
     bu1 = float(np.sum(b_u))
     if abs(bu1) < 1e-12:
         raise ValueError("B^u(1) = 0: the plant has a zero at z = 1 (no DC gain to invert)")

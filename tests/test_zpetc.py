@@ -44,6 +44,22 @@ def test_split_rules():
     assert b_a.size == 3 and b_u.size == 2 and np.all(np.isreal(b_a))
 
 
+def test_slow_real_zero_cancelled_only_when_allowed():
+    # a plant zero at z = 0.96 (the fit's null dipole, s = -2 pi 13 Hz at 2 kHz)
+    b, a = np.real(np.poly([0.96])), np.real(np.poly([0.9, 0.5]))
+    mirrored = zpetc.design(b, a, d=1)
+    assert np.allclose(np.roots(mirrored.b_u), [0.96])                 # default: too near the circle
+    assert mirrored.tracking_response(W)[-1].real == pytest.approx((1.96 / 0.04) ** 2)
+    cancelled = zpetc.design(b, a, d=1, slow_real_max=0.99)
+    assert np.allclose(cancelled.b_u, [1.0]) and cancelled.preview == 1
+    assert np.allclose(cancelled.tracking_response(W), 1.0)              # exact inverse
+    ff = zpetc.ZpetcFeedforward(cancelled)
+    r = np.sin(2 * np.pi * np.arange(400) / 200)
+    u = np.array([ff.step(r[k + 1:k + 2]) for k in range(r.size - 1)])
+    y = lfilter(np.r_[0.0, b], a, u)                                     # P = z^-1 B / A
+    assert np.abs(y[250:] - r[250:399]).max() < 1e-9                    # tracks with no lag
+
+
 def test_relative_degree_three_sampling_zeros():
     wc, ts = 2 * np.pi * 5, 1 / 2000                      # zeros tend to -2 +- sqrt 3 as wc ts -> 0
     num, den, _ = cont2discrete(([wc ** 3], np.poly([-wc] * 3)), ts, method="zoh")
