@@ -1,14 +1,30 @@
 """Transfer-function fits of the nominal response (8th-order plant) and of the uncertainty (W_r).
 
-Plant structure (why all-pole, DC gain 1): the measured response x_amLVDT/v_3m is the servo
-amplifier's closed proportional loop  G L / (1 + G L)  with forward path G = K / (s D_spool D_hyd)
-(integrator of the actuator, 2nd-order spool, 2nd-order hydraulic resonance; the ~1 kHz coil lag
-is left out to keep the paper's 8th order) and L = G_LVDT of eq. (1), which has no finite zeros.
-The closed loop therefore has 5 + 3 = 8 poles, no finite zeros and, the loop being type 1, DC gain
-exactly 1.  We fit  P(s) = 1 / prod_k (s^2/wn_k^2 + 2 zeta_k s/wn_k + 1),  k = 1..4, with wn, zeta
-parametrised by their logarithms: every parameter value is a stable model (zeta >= 1 sections
-hold two real poles), so stability needs no constraint.  The model to the laser output is
-P / G_LVDT: 8 poles, the 3 LVDT poles as zeros, relative degree 5.
+Plant structure: the measured response x_amLVDT/v_3m is the servo amplifier's closed proportional
+loop  G L / (1 + G L)  with L = G_LVDT of eq. (1) (three poles, no finite zeros) and forward path
+
+    G = K (s/z_n + 1) / (s (s/p_n + 1) (s/w_sp + 1) D_hyd(s)),   p_n < z_n:
+
+the actuator's integrator, the two-stage valve's spool position loop (first order; its pilot and
+torque-motor stages, like the ~1 kHz coil lag, lie beyond the 500 Hz band), the 2nd-order
+hydraulic resonance D_hyd, and a lag-lead pair for the spool's null.  A valve whose flow gain is
+lower within the null (an overlapped or worn spool, ISO 10770-1) does not act as one gain on a sine:
+the actuator integrates the flow, so at low frequency the opening the loop needs is small and sits
+in the null, and the describing-function loop gain rises with frequency.  The measured responses
+show it: the crossover of the equivalent first-order loop, Re(j w / (1/P - 1)), rises from 19 to
+27 Hz between 1 and 20 Hz at 0.5 mm (26 to 35 Hz at 5 mm), which no constant-gain loop gives.
+The closed loop therefore has 1 + 1 + 1 + 2 + 3 = 8 poles, one real zero at -z_n (a dipole with
+the slow pole) and, the loop being type 1, DC gain exactly 1.  We fit
+
+    P(s) = (s/z_n + 1) / prod_k (s^2/wn_k^2 + 2 zeta_k s/wn_k + 1),  k = 1..4,
+
+with z_n, wn, zeta parametrised by their logarithms: every parameter value is a stable, minimum
+phase model (zeta >= 1 sections hold two real poles), so stability needs no constraint.  A zero
+the data do not support goes to the top of its range (20x the band), where the model is all-pole
+in the band; the all-pole fit itself stays a candidate.  On the default rig the zero lands at
+10-21 Hz with a pole just below it, and the fit cost falls 17-29 % in every range.  The model to
+the laser output is P / G_LVDT: 8 poles, the null zero and the 3 LVDT poles as zeros, relative
+degree 4.
 
 Fit criterion: complex log error log(P/P_o) (real part = log-magnitude error, imaginary part =
 phase error, principal branch so no phase unwrapping of noisy data is needed), weighted by
@@ -18,7 +34,8 @@ no gain and W_r may be large).  Dampings are bounded below by ZETA_MIN: the data
 justify an undamped mode, and the fitter otherwise parks one just above the band to chase noise;
 for the same reason a penalty keeps |P| from rising above its band-edge value between 1.1 and 2.5
 times the top frequency (the loop's modes are observed in the band; the LVDT is well damped).
-Local minima are handled by a seeded multi-start.
+Local minima are handled by a seeded multi-start: all-pole starts first, then the best all-pole
+fits with the null zero started across the band.
 """
 from __future__ import annotations
 
@@ -33,6 +50,10 @@ LVDT_DEN = np.array([1.0, 1.40e4, 8.95e7, 2.82e11])
 
 N_SECTIONS = 4  # 8th order
 ZETA_MIN = 0.05
+NULL_ZERO_STARTS_HZ = (8.0, 15.0, 30.0, 60.0, 150.0)
+"""Starts of the null zero z_n (Hz), each from the best all-pole fits."""
+NULL_ZERO_REFINED = 3
+"""How many of the best all-pole fits get the null zero."""
 
 
 def freq_response(num, den, w_rad_s) -> np.ndarray:
@@ -46,11 +67,19 @@ def lvdt_response(w_rad_s) -> np.ndarray:
 
 
 def _sections_response(x, s):
-    wn, z = np.exp(x[0::2]), np.exp(x[1::2])
+    wn, z = np.exp(x[0:2 * N_SECTIONS:2]), np.exp(x[1:2 * N_SECTIONS:2])
     d = np.ones_like(s)
     for k in range(wn.size):
         d = d * ((s / wn[k]) ** 2 + 2 * z[k] * s / wn[k] + 1)
     return 1.0 / d
+
+
+def _model_response(x, s):
+    """All-pole sections, times the null zero (s/z_n + 1) when x carries log z_n after them."""
+    p = _sections_response(x, s)
+    if x.size > 2 * N_SECTIONS:
+        p = p * (s / np.exp(x[2 * N_SECTIONS]) + 1.0)
+    return p
 
 
 def sections_to_den(wn, zeta) -> np.ndarray:
@@ -67,6 +96,7 @@ class PlantFit:
 
     wn_rad_s: np.ndarray
     zeta: np.ndarray
+    null_zero_rad_s: float   # z_n (inf: the all-pole candidate fitted better)
     num: np.ndarray          # LVDT-output model, descending s
     den: np.ndarray
     laser_num: np.ndarray    # laser-output model = model / G_LVDT
@@ -103,14 +133,16 @@ def _starts(w_lo, w_hi, n_starts, rng):
     return starts
 
 
-def fit_nominal(freqs_hz, p_o, m=None, *, n_starts: int = 12, seed: int = 0) -> PlantFit:
-    """Least-squares fit of the stable all-pole 8th-order, DC-gain-1 model to P_o (see module doc).
+def fit_nominal(freqs_hz, p_o, m=None, *, n_starts: int = 12, seed: int = 0,
+                null_zero: bool = True) -> PlantFit:
+    """Least-squares fit of the stable 8-pole, one-zero, DC-gain-1 model to P_o (see module doc).
 
-    m: uncertainty M(w) of the range (weights the fit); None means zeros."""
+    m: uncertainty M(w) of the range (weights the fit); None means zeros.  null_zero=False fits
+    the all-pole model only (for comparison)."""
     w = 2 * np.pi * np.asarray(freqs_hz, float)
     p_o = np.asarray(p_o, complex)
-    if w.size < 2 * N_SECTIONS + 1 or p_o.shape != w.shape:
-        raise ValueError(f"need >= {2 * N_SECTIONS + 1} frequency points matching p_o")
+    if w.size < 2 * N_SECTIONS + 2 or p_o.shape != w.shape:
+        raise ValueError(f"need >= {2 * N_SECTIONS + 2} frequency points matching p_o")
     if not (np.all(np.isfinite(p_o)) and np.all(p_o != 0)):
         raise ValueError("nominal response must be finite and non-zero")
     m = np.zeros(w.size) if m is None else np.asarray(m, float)
@@ -120,30 +152,39 @@ def fit_nominal(freqs_hz, p_o, m=None, *, n_starts: int = 12, seed: int = 0) -> 
     s_ext = 1j * w[-1] * np.linspace(1.1, 2.5, 8)
 
     def residual(x):
-        r = np.log(_sections_response(x, s) / p_o)
+        r = np.log(_model_response(x, s) / p_o)
         # No unobserved resonance: beyond the band the model must not rise above its edge value.
-        rise = np.log(np.abs(_sections_response(x, s_ext))) - np.log(np.abs(_sections_response(x, s[-1:])))
+        rise = np.log(np.abs(_model_response(x, s_ext))) - np.log(np.abs(_model_response(x, s[-1:])))
         return np.r_[r.real * wt, r.imag * wt, 10.0 * np.maximum(rise, 0.0)]
 
+    def solve(x0, lo, hi):
+        x0 = np.clip(x0, lo + 1e-6, hi - 1e-6)
+        return least_squares(residual, x0, bounds=(lo, hi), method="trf", max_nfev=400)
+
     rng = np.random.default_rng(seed)
-    best = None
-    bounds = (np.tile([np.log(w[0] / 10), np.log(ZETA_MIN)], N_SECTIONS),
-              np.tile([np.log(w[-1] * 20), np.log(50.0)], N_SECTIONS))
-    for x0 in _starts(w[0] * 5, w[-1] * 3, n_starts, rng):
-        x0 = np.clip(x0, bounds[0] + 1e-6, bounds[1] - 1e-6)
-        sol = least_squares(residual, x0, bounds=bounds, method="trf", max_nfev=400)
-        if best is None or sol.cost < best.cost:
-            best = sol
+    lo = np.tile([np.log(w[0] / 10), np.log(ZETA_MIN)], N_SECTIONS)
+    hi = np.tile([np.log(w[-1] * 20), np.log(50.0)], N_SECTIONS)
+    all_pole = sorted((solve(x0, lo, hi) for x0 in _starts(w[0] * 5, w[-1] * 3, n_starts, rng)),
+                      key=lambda sol: sol.cost)
+    best = all_pole[0]
+    lo_z, hi_z = np.r_[lo, np.log(w[0])], np.r_[hi, np.log(w[-1] * 20)]
+    for base in all_pole[:NULL_ZERO_REFINED if null_zero else 0]:
+        for f_z in NULL_ZERO_STARTS_HZ:
+            sol = solve(np.r_[base.x, np.log(2 * np.pi * f_z)], lo_z, hi_z)
+            if sol.cost < best.cost:
+                best = sol
     x = best.x
-    order = np.argsort(x[0::2])
-    wn, zeta = np.exp(x[0::2])[order], np.exp(x[1::2])[order]
+    order = np.argsort(x[0:2 * N_SECTIONS:2])
+    wn = np.exp(x[0:2 * N_SECTIONS:2])[order]
+    zeta = np.exp(x[1:2 * N_SECTIONS:2])[order]
+    z_n = float(np.exp(x[2 * N_SECTIONS])) if x.size > 2 * N_SECTIONS else np.inf
     den = sections_to_den(wn, zeta)
-    num = np.array([1.0])
+    num = np.array([1.0 / z_n, 1.0]) if np.isfinite(z_n) else np.array([1.0])
     fit = freq_response(num, den, w)
     if not np.all(np.isfinite(fit)):
         raise ArithmeticError("plant fit produced a non-finite response")
     lnum, lden = plant_to_laser(num, den)
-    return PlantFit(wn, zeta, num, den, lnum, lden, np.abs(fit / p_o - 1), float(best.cost))
+    return PlantFit(wn, zeta, z_n, num, den, lnum, lden, np.abs(fit / p_o - 1), float(best.cost))
 
 
 # ---------------------------------------------------------------------------- W_r, eq. (5)
@@ -177,18 +218,27 @@ M_FLOOR = 1e-4
 """M values below this are raised to it (log objective); W_r >= 1e-4 is never limiting."""
 
 
-def fit_wr(freqs_hz, m, seed: int = 0) -> WrFit:
+def fit_wr(freqs_hz, m, seed: int = 0, plant=None) -> WrFit:
     """Tightest W_r of eq. (5) bounding M at every data point.
 
-    Minimises sum_k log(|W_r(jw_k)|/M_k) (the integral of the log-gap over log-spaced points)
-    subject to |W_r(jw_k)| >= M_k.  For given zero/pole frequencies and dampings the smallest
-    feasible gain n0 is known in closed form (the largest M_k/|H(jw_k)|), so the problem reduces
-    exactly to four parameters, searched globally by seeded differential evolution (a local
-    method from a few starts can stall at its bounds).  Parametrised by logs of the natural
-    frequencies and dampings, W_r is always stable and minimum phase.  Assumption: beyond the
-    measured band the uncertainty stays at least at its band-edge level, so 8 points up to 20x
-    the top frequency carry M = M(last) in both objective and constraint (this also keeps W_r's
-    unobserved asymptote n0 sensible)."""
+    Subject to |W_r(jw_k)| >= M_k, minimises the overstatement of the model error:
+      - plant given (|P_o| at the data points, the nominal model's response): in plant-output
+        units, sum_k |P_o(jw_k)| (|W_r(jw_k)| - M_k), since the bound claims |P - P_o| <= |W_r P_o|.
+        The design is judged where the loop has gain (up to and through the hydraulic mode, where
+        condition (8) binds), and that is where this objective wants W_r tight.  The log-gap
+        integral instead gives the 1-10 Hz decade, where |T_o| = 1 and a few percent of model
+        error never limits the design, as much say as the resonance: on the default rig it then
+        trades 10 dB of slack at 100-200 Hz for tightness at 1 Hz in two ranges of six, and those
+        ranges lose 14-24 % of their break frequency.
+      - no plant: the log-gap integral sum_k log(|W_r(jw_k)| / M_k) over the log-spaced points.
+    For given zero/pole frequencies and dampings the smallest feasible gain n0 is known in closed
+    form (the largest M_k/|H(jw_k)|), so the problem reduces exactly to four parameters, searched
+    globally by seeded differential evolution (a local method from a few starts can stall at its
+    bounds).  Parametrised by logs of the natural frequencies and dampings, W_r is always stable
+    and minimum phase.  Assumption: beyond the measured band the uncertainty stays at least at its
+    band-edge level, so 8 points up to 20x the top frequency carry M = M(last) in both objective
+    and constraint (this also keeps W_r's unobserved asymptote n0 sensible); there the plant
+    weight is |P_o| at the band edge falling as 1/w^2 (no more loop gain than the data show)."""
     from scipy.optimize import differential_evolution
 
     w_data = 2 * np.pi * np.asarray(freqs_hz, float)
@@ -202,9 +252,20 @@ def fit_wr(freqs_hz, m, seed: int = 0) -> WrFit:
     def shape(y):  # log|H(jw)| of the unit-gain shape, y = log [wz, zz, wp, zp]
         return _wr_logmag(np.r_[0.0, y], w)
 
-    def objective(y):
-        lh = shape(y)
-        return float(np.sum(lh + np.max(logm - lh) - logm))
+    if plant is None:
+        def objective(y):
+            lh = shape(y)
+            return float(np.sum(lh + np.max(logm - lh) - logm))
+    else:
+        p_mag = np.abs(np.asarray(plant, complex))
+        if p_mag.shape != w_data.shape or not np.all(np.isfinite(p_mag)):
+            raise ValueError("plant must be finite and on the frequency grid")
+        weight = np.r_[p_mag, p_mag[-1] * (w_data[-1] / w_ext) ** 2]
+        m_lin = np.exp(logm)
+
+        def objective(y):
+            lh = shape(y)
+            return float(np.sum(weight * (np.exp(lh + np.max(logm - lh)) - m_lin)))
 
     w_lo, w_hi = np.log(w_data[0] / 10), np.log(w_data[-1] * 100)
     bounds = [(w_lo, w_hi), (np.log(0.05), np.log(20.0)), (w_lo, w_hi), (np.log(0.05), np.log(20.0))]

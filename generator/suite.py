@@ -114,7 +114,7 @@ def design_range(frf: FrfSet, name: str, *, seed: int = 0, timeout_s: float = 30
     m_fit = nominal.uncertainty(sub.response, p_fit)
     log(f"[{name}] 8th-order fit: max rel. error {fit.rel_error.max():.3f}, recomputed max M "
         f"{m_fit.max():.3f}")
-    wr = fitting.fit_wr(frf.freqs_hz, m_fit)
+    wr = fitting.fit_wr(frf.freqs_hz, m_fit, plant=p_fit)
     log(f"[{name}] W_r fit: median slack {np.median(wr.slack_db):.2f} dB")
     Gs = hinf.tf_to_ss(fit.laser_num, fit.laser_den)
     lim = hinf.design_limit(Gs, wr.num, wr.den, timeout_s=timeout_s)

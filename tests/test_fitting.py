@@ -26,6 +26,21 @@ def test_fit_recovers_known_eighth_order_system():
     assert len(fit.den) == 9                                    # 8th order
 
 
+def test_fit_recovers_the_null_dipole():
+    # 8 poles, one of them real at 12 Hz just below a zero at 15 Hz (the spool null's lag-lead)
+    wn = 2 * np.pi * np.array([12.0, 55.0, 180.0, 600.0])
+    zeta = np.array([1.0 + 1e-3, 0.6, 0.08, 0.5])   # ~critically damped: poles at ~12 Hz
+    den = sections_to_den(wn, zeta)
+    num = [1 / (2 * np.pi * 15.0), 1.0]
+    fit = fit_nominal(FREQS_HZ, freq_response(num, den, W), np.zeros(W.size), seed=0)
+    assert fit.rel_error.max() < 5e-3
+    assert fit.null_zero_rad_s == pytest.approx(2 * np.pi * 15.0, rel=0.02)
+    assert fit.num[-1] == 1.0 and len(fit.den) == 9                      # DC gain 1, 8th order
+    all_pole = fit_nominal(FREQS_HZ, freq_response(num, den, W), np.zeros(W.size), seed=0,
+                           null_zero=False)
+    assert not np.isfinite(all_pole.null_zero_rad_s) and all_pole.rel_error.max() > 10 * fit.rel_error.max()
+
+
 def test_laser_model_undoes_lvdt():
     _, _, den = _known_system()
     fit = fit_nominal(FREQS_HZ, freq_response([1.0], den, W), seed=1)
@@ -33,6 +48,7 @@ def test_laser_model_undoes_lvdt():
     lvdt = freq_response(fit.num, fit.den, W)
     assert np.allclose(laser * lvdt_response(W), lvdt, rtol=1e-9)
     assert np.allclose(np.sort_complex(np.roots(fit.laser_num)), np.sort_complex(np.roots(LVDT_DEN)))
+    assert not np.isfinite(fit.null_zero_rad_s)          # all-pole data: no null zero invented
 
 
 def test_fit_is_stable_on_noisy_data():
@@ -54,6 +70,26 @@ def test_wr_bounds_m_everywhere_and_is_tight():
     assert np.median(20 * np.log10(mag / m)) < 3.0             # tight: median gap under 3 dB
     assert np.all(np.roots(wr.den).real < 0) and np.all(np.roots(wr.num).real < 0)
     assert len(wr.num) == 3 and len(wr.den) == 3 and wr.den[0] == 1.0
+
+
+def test_plant_weighted_wr_is_tight_where_the_loop_has_gain():
+    # M like a range of the default rig: fit error rising to 7 % by 15 Hz, 10-15 % to 200 Hz, then
+    # the noise-dominated top band rising to 250 % at 500 Hz; a 60 Hz plant with a 170 Hz mode
+    m = (0.02 + 0.055 * (FREQS_HZ / 15) ** 2 / (1 + (FREQS_HZ / 15) ** 2) + 0.03 * FREQS_HZ / 200
+         + 2.4 * (FREQS_HZ / 500) ** 6)
+    den = sections_to_den(2 * np.pi * np.array([50.0, 170.0, 300.0, 900.0]), [0.6, 0.07, 0.5, 0.5])
+    plant = freq_response([1.0], den, W)
+    band = (FREQS_HZ > 100) & (FREQS_HZ < 250)
+    for wr in (fit_wr(FREQS_HZ, m, plant=plant), fit_wr(FREQS_HZ, m)):
+        assert np.all(np.abs(freq_response(wr.num, wr.den, W)) >= m * (1 - 1e-12))
+    weighted, log_gap = fit_wr(FREQS_HZ, m, plant=plant), fit_wr(FREQS_HZ, m)
+    # the weighted fit spends its slack at 1-10 Hz, where it costs the design nothing (on this
+    # case 14 -> 7 dB at 100-250 Hz, 0.5 -> 8 dB below 10 Hz)
+    low = FREQS_HZ < 10
+    assert np.median(weighted.slack_db[band]) < np.median(log_gap.slack_db[band]) - 5.0
+    assert np.median(weighted.slack_db[low]) > np.median(log_gap.slack_db[low]) + 5.0
+    with pytest.raises(ValueError):
+        fit_wr(FREQS_HZ, m, plant=plant[:-1])
 
 
 def test_wr_bounds_a_spike():
