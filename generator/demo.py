@@ -55,7 +55,7 @@ class StageProgress:
 
 
 def _measure(args, out: Path, prog: StageProgress):
-    from sim.frf import write_csv
+    from sim.frf import read_csv, write_csv
     from sim.measure import measure_rig
     from sim.rigparams import load_rig
 
@@ -64,7 +64,8 @@ def _measure(args, out: Path, prog: StageProgress):
     frf = measure_rig(params, (0.5, 1, 2, 3, 4, 5), seed=args.seed, jobs=args.jobs)
     write_csv(frf, out / "frf.csv")
     prog.done(f"{out / 'frf.csv'}")
-    return params, frf
+    # the design reads the file, as `hydracam design --frf` does: the same suite, bit for bit
+    return params, read_csv(out / "frf.csv")
 
 
 def _design(args, frf, out: Path, prog: StageProgress):

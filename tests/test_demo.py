@@ -25,3 +25,7 @@ def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys):
     assert f"{f1['metrics']['max_um']:.0f} ({f1['metrics']['max_std_um']:.0f})" in md
     for target in ("host", "generic-f32"):
         assert (out / f"fw-{target}" / "hc_ctrl.c").exists()
+    # each stage is its own subcommand: designing from the demo's FRF file gives the demo's suite
+    assert main(["design", "--frf", str(out / "frf.csv"), "--out", str(tmp_path / "suite.json")]) == 0
+    assert (json.loads((tmp_path / "suite.json").read_text())["content_hash"]
+            == json.loads((out / "suite.json").read_text())["content_hash"])
