@@ -115,9 +115,13 @@ def plant_to_laser(num, den) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _weights(p_o, m):
+    """Fit weights (module doc); the magnitude floor is relative to the largest |P_o| where the
+    data agree (M < 1), so a nominal that is only a guess (M >= 1) cannot set the scale."""
     mag = np.abs(p_o)
-    floor = np.minimum(1.0, mag / (0.05 * mag.max()))
-    return floor / (np.asarray(m, float) + 0.05)
+    m = np.asarray(m, float)
+    ref = mag[m < 1.0].max() if np.any(m < 1.0) else mag.max()
+    floor = np.minimum(1.0, mag / (0.05 * ref))
+    return floor / (m + 0.05)
 
 
 def _starts(w_lo, w_hi, n_starts, rng):

@@ -146,10 +146,19 @@ def weighted_one_centre(c: np.ndarray, w: np.ndarray) -> tuple[complex, float]:
     return best_q, full
 
 
+DEGENERATE_M = 1.0 - 1e-9
+"""A minimax value this close to 1 means q* = 1/P_o = 0 (see nominal_response)."""
+
+
 def nominal_response(responses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """P_o(jw_k) and M(w_k) = max_i |P_i/P_o - 1| from responses (n_amp, n_f), eqs. (3)-(4).
 
-    A single response gives P_o = P_1 and M = 0."""
+    A single response gives P_o = P_1 and M = 0.  Where the responses' phases spread so far that
+    their inverses surround the origin (seen at noise-dominated top frequencies, where a small
+    sweep's phase is erratic), the minimiser is q = 0: no finite nominal gets M below 1, and the
+    exact one is infinite.  There P_o is the measured response with the smallest max_i
+    |P_i/P_j - 1| (finite, >= 1): the data say only that the phase is unknown, and an infinite
+    nominal would wreck the fit that follows.  degenerate_frequencies() lists such points."""
     h = np.atleast_2d(np.asarray(responses, complex))
     if not np.all(np.isfinite(h)) or np.any(h == 0):
         raise ValueError("responses must be finite and non-zero")
@@ -158,9 +167,18 @@ def nominal_response(responses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     m = np.empty(n_f)
     for k in range(n_f):
         q, v = weighted_one_centre(1.0 / h[:, k], np.abs(h[:, k]))
-        p_o[k] = 1.0 / q
-        m[k] = v
+        if v >= DEGENERATE_M:
+            dev = np.max(np.abs(h[:, k][:, None] / h[:, k][None, :] - 1.0), axis=0)
+            j = int(np.argmin(dev))
+            p_o[k], m[k] = h[j, k], float(dev[j])
+        else:
+            p_o[k], m[k] = 1.0 / q, v
     return p_o, m
+
+
+def degenerate_frequencies(m: np.ndarray) -> np.ndarray:
+    """Indices where nominal_response found no finite minimax nominal (M >= 1 whatever P_o)."""
+    return np.flatnonzero(np.asarray(m, float) >= DEGENERATE_M)
 
 
 def uncertainty(responses: np.ndarray, model: np.ndarray) -> np.ndarray:

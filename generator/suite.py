@@ -109,6 +109,11 @@ def design_range(frf: FrfSet, name: str, *, seed: int = 0, timeout_s: float = 30
     w = 2 * np.pi * frf.freqs_hz
     p_o, m_nom = nominal.nominal_response(sub.response)
     log(f"[{name}] nominal response and M(w) over {len(amps)} amplitude(s): max M {m_nom.max():.3f}")
+    bad = nominal.degenerate_frequencies(m_nom)
+    if bad.size:
+        log(f"[{name}] no finite minimax nominal at {', '.join(f'{f:.0f}' for f in frf.freqs_hz[bad])} Hz "
+            "(the responses' phases disagree by more than 180 deg): the best measured response is used, "
+            "M >= 1 there")
     fit = fitting.fit_nominal(frf.freqs_hz, p_o, m_nom, seed=seed)
     p_fit = fitting.freq_response(fit.num, fit.den, w)
     m_fit = nominal.uncertainty(sub.response, p_fit)

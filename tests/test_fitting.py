@@ -26,6 +26,18 @@ def test_fit_recovers_known_eighth_order_system():
     assert len(fit.den) == 9                                    # 8th order
 
 
+def test_a_point_with_no_finite_nominal_does_not_set_the_weights():
+    # one top frequency where the nominal is only a guess (M >= 1) and absurdly large: the
+    # magnitude floor must come from where the data agree, or every other point loses its weight
+    # (with the floor taken from max |P_o| the fit was off by 1e4 everywhere)
+    _, _, den = _known_system()
+    h = freq_response([1.0], den, W)
+    m = np.zeros(W.size)
+    h[-2], m[-2] = 1e6, 1.0
+    fit = fit_nominal(FREQS_HZ, h, m, seed=1)
+    assert fit.rel_error[FREQS_HZ < 200].max() < 0.05
+
+
 def test_fit_recovers_the_null_dipole():
     # 8 poles, one of them real at 12 Hz just below a zero at 15 Hz (the spool null's lag-lead)
     wn = 2 * np.pi * np.array([12.0, 55.0, 180.0, 600.0])

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from generator.nominal import nominal_response, uncertainty, weighted_one_centre
+from generator.nominal import degenerate_frequencies, nominal_response, uncertainty, weighted_one_centre
 from generator.ranges import RANGES
 
 
@@ -47,6 +47,22 @@ def test_three_unit_responses_chord():
     assert m[0] == pytest.approx(np.sin(np.radians(60)), rel=1e-12)
 
 
+def test_phases_around_the_origin_give_a_finite_measured_nominal():
+    # 1/P_i at 0, 120, 240 deg enclose q = 0: the exact minimax nominal is infinite (M = 1).
+    # The fallback is the measured response with the smallest worst deviation, M >= 1 there;
+    # the first column is ordinary and keeps its exact minimax.
+    good = np.array([1.0, 1.1, 0.9])
+    wild = 0.002 * np.array([1.0, 1.3, 0.8]) * np.exp(1j * np.radians([0.0, 120.0, 240.0]))
+    h = np.c_[good, wild]
+    po, m = nominal_response(h)
+    assert list(degenerate_frequencies(m)) == [1]
+    assert np.isfinite(po[1]) and np.any(np.isclose(po[1], wild, rtol=0, atol=1e-15))
+    assert m[1] >= 1.0 and m[1] == pytest.approx(uncertainty(h, po)[1], rel=1e-12)
+    dev = [np.max(np.abs(wild / pj - 1)) for pj in wild]
+    assert m[1] == pytest.approx(min(dev), rel=1e-12)
+    assert m[0] < 0.11 and degenerate_frequencies(m[:1]).size == 0
+
+
 def test_three_points_acute_triangle_circumcircle():
     # Equal weights, acute triangle 1 +- 0.4j, 1.6: the circumcentre on the real axis,
     # (x - 1)^2 + 0.16 = (1.6 - x)^2  ->  x = (2.56 - 1.16)/1.2.
@@ -72,8 +88,13 @@ def test_exact_solution_beats_numerical_minimax(seed):
     best = min((minimize(f, [1 + 0.3 * rng.normal(), 0.3 * rng.normal()], method="Nelder-Mead",
                          options={"xatol": 1e-12, "fatol": 1e-14, "maxiter": 20000})
                 for _ in range(6)), key=lambda r: r.fun)
-    assert m[0] <= best.fun + 1e-9
-    assert m[0] >= best.fun - 1e-6          # and the numerical optimum is really that close
+    q, v = weighted_one_centre(1 / P, np.abs(P))             # the exact minimax value itself
+    assert v <= best.fun + 1e-9
+    assert v >= best.fun - 1e-6             # and the numerical optimum is really that close
+    if degenerate_frequencies(m).size:      # seed 3: q* = 0, no finite nominal (v = 1)
+        assert v == pytest.approx(1.0) and m[0] >= 1.0 and np.any(np.isclose(po[0], P, rtol=1e-12))
+    else:
+        assert m[0] == pytest.approx(v, rel=1e-12)
     assert uncertainty(P[:, None], po)[0] == pytest.approx(m[0], rel=1e-9)
 
 
