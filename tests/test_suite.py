@@ -132,3 +132,23 @@ def test_cli_bad_input_is_input_error(tmp_path):
     with pytest.raises(InputError):
         a = p.parse_args(["design", "--frf", str(bad)])
         a.func(a)
+
+
+def test_design_holds_on_another_measurement_seed():
+    """The measured FRF of seed 2 has a top frequency (453 Hz) where the sweeps' phases spread
+    over more than 180 deg, so no finite minimax nominal exists there; the design must still
+    produce six certified controllers (it failed for E/F with an infinite nominal before)."""
+    from generator import nominal
+    from generator.ranges import RANGES
+    from sim.measure import measure_rig
+    from sim.rigparams import load_rig
+
+    frf = measure_rig(load_rig(), (0.5, 1, 2, 3, 4, 5), seed=2, show_progress=False)
+    _, m = nominal.nominal_response(frf.select(RANGES["F"]).response)
+    assert nominal.degenerate_frequencies(m).size >= 1           # the case this test is about
+    doc = suite.build_suite(frf, log=lambda m: None)
+    for name, r in doc["controllers"].items():
+        assert 0 < r["rp_peak"] < 1 and r["stable"], name
+        assert np.all(np.isfinite(r["nominal_plant"]["continuous"]["den"])), name
+    b = [doc["controllers"][n]["break_frequency_rad_s"] for n in "ABCDEF"]
+    assert b[-1] < b[0]
