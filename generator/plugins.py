@@ -132,7 +132,7 @@ def design_plugins(p_num, p_den, k_num, k_den, wr_num, wr_den, dt: float, n_per_
     return PluginDesign(rc, q_name, 1.0 - level, ff, float(np.max(m_cl[np.isfinite(m_cl)])))
 
 
-# Slow real plant zeros (the null-flow dipole of the fit, fitting.NULL_ZERO: s = -2 pi 10-20 Hz, z =
+# Slow real plant zeros (the spool null's zero of fitting.fit_nominal: s = -2 pi 10-20 Hz, z =
 # 0.94-0.97) are cancelled by the feedforward, not mirrored: the inverse is a first-order recursion
 # with the same time constant, and mirroring one at z = 0.96 would make the ZPETC gain error
 # |B^u|^2 / B^u(1)^2 reach (1.96 / 0.04)^2 = 2400 at Nyquist.
