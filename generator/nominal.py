@@ -168,7 +168,7 @@ def nominal_response(responses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     for k in range(n_f):
         q, v = weighted_one_centre(1.0 / h[:, k], np.abs(h[:, k]))
         if v >= DEGENERATE_M:
-            dev = np.max(np.abs(h[:, k][:, None] / h[:, k][None, :] - 1.0), axis=0)
+            dev = uncertainty(np.repeat(h[:, k:k + 1], h.shape[0], axis=1), h[:, k])  # model P_j
             j = int(np.argmin(dev))
             p_o[k], m[k] = h[j, k], float(dev[j])
         else:
