@@ -101,7 +101,7 @@ def batch_config_supervised(encoder_m_per_count: float, n_per_rev: int, scale: f
 
 def fault_name(bits: int) -> str:
     """Name of a FAULT_BITS value ('' for 0), as the supervisor shows it."""
-    from generator.codegen.protocol import FAULT_BITS
+    from generator.core.wire import FAULT_BITS
     names = [n for n, b in FAULT_BITS.items() if int(bits) & b]
     return "+".join(names) if names else ("" if not bits else f"bits {int(bits)}")
 
@@ -118,7 +118,7 @@ def _source_digest(h) -> None:
         h.update(p.name.encode() + b"\0" + p.read_bytes())
     for name in EMU_C + EMU_H:
         h.update(name.encode() + b"\0" + (CSRC / name).read_bytes())
-    for p in sorted((PROJECT / "generator" / "codegen").glob("*.py")):
+    for p in sorted((PROJECT / "generator" / "codegen").glob("*.py")) + [PROJECT / "generator" / "core" / "wire.py"]:
         h.update(p.read_bytes())
 
 
@@ -289,7 +289,7 @@ def configure(emu: Emulator, index: int, plugins, seq0: int = 1):
 
     The board acknowledges a command once its tick has applied it, so the ACKs of a valid
     configuration come after the first tick: call the returned check() then."""
-    from generator.codegen import protocol as pr
+    from generator.core import wire as pr
     frames = (pr.encode_set_controller(seq0, index)
               + pr.encode_set_plugins(seq0 + 1, "rc" in plugins, "ff" in plugins))
     emu.command(frames)

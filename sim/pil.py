@@ -7,7 +7,7 @@ and linker script for mps2-an386) runs in `qemu-system-arm`, a Cortex-M4 with it
 Two links, as on a bench with a real board:
   * UART1, the plant link: lock-step PIL exchanges one pil_input (encoder and master counts of
     sample k) and one pil_output (the DAC command of sample k) per 0.5 ms sample, in the protocol
-    family of generator/codegen/protocol.py (COBS, CRC-16 with CRC_EXTRA; PIL_MESSAGES).  The host runs
+    family of generator/core/wire.py (COBS, CRC-16 with CRC_EXTRA; PIL_MESSAGES).  The host runs
     the rig model (sim.rig, the same C model as the emulator) between the two.
   * UART0, the board's own telemetry/command link: commands (set_controller, set_plugins) with
     their ACKs, telemetry as on a board.  In free-running mode it is a pty for `hydracam supervise`.
@@ -102,7 +102,7 @@ def build_image(model: dict, config: dict | None = None) -> Path:
     h = hashlib.sha256(json.dumps({"model": model, "config": config or {}}, sort_keys=True).encode())
     for p in sorted(q for q in firmware.TEMPLATE_DIR.iterdir() if q.is_file()):   # templates and plain C
         h.update(p.name.encode() + b"\0" + p.read_bytes())
-    for p in sorted((PROJECT / "generator" / "codegen").glob("*.py")):
+    for p in sorted((PROJECT / "generator" / "codegen").glob("*.py")) + [PROJECT / "generator" / "core" / "wire.py"]:
         h.update(p.name.encode() + b"\0" + p.read_bytes())
     final = _build_root() / h.hexdigest()[:16]
     if (final / "hc.elf").exists():
@@ -289,7 +289,7 @@ class PilTarget:
     sample index.  `tamper(k, frame) -> bytes` (tests) may alter the pil_input frame of sample k."""
 
     def __init__(self, elf, shift: int | None = ICOUNT_SHIFT, timeout_s: float = REPLY_TIMEOUT_S):
-        from generator.codegen import protocol as pr
+        from generator.core import wire as pr
         self.pr = pr
         self.qemu = QemuTarget(elf, "pil", shift=shift)
         self.timeout_s = float(timeout_s)
@@ -480,7 +480,7 @@ class PilTarget:
 
 
 def frame_id(frame: bytes) -> int:
-    from generator.codegen import protocol as pr
+    from generator.core import wire as pr
     body = pr.cobs_decode(frame.strip(b"\x00"))
     return body[1]
 
@@ -520,7 +520,7 @@ def run_case_pil(suite: dict, case, rig_params=None, cam_profile_m=None, progres
     cycle = np.asarray(ref.samples, float)
     cpr = em.MASTER_COUNTS_PER_TICK * n
     rig = Rig(params, seed=case.seed)
-    from generator.codegen import protocol as pr
+    from generator.core import wire as pr
     enc0 = int(math.floor(rig.state()[_x_p_index()] / res + 0.5))
     log = {"enc": [], "master": [], "v": [], "counts": [], "y": []}
     events = dict(events or {})
@@ -734,7 +734,7 @@ class FreeRunningBoard:
         first command is unlikely to be taken for a retry); its ACK is not the client's."""
         import termios
 
-        from generator.codegen import protocol as pr
+        from generator.core import wire as pr
         fd = self.qemu._slave_fd
         frame = pr.encode_set_controller(0xFF, self.controllers.index(self.initial_controller))
         want = pr.BY_NAME["set_controller"].id
@@ -778,7 +778,7 @@ class FreeRunningBoard:
             return {**self._stats, "sim_s": self._stats["ticks"] * self.rig_params.dt}
 
     def _serve(self) -> None:
-        from generator.codegen import protocol as pr
+        from generator.core import wire as pr
 
         from . import emulator as em
         from .rig import Rig

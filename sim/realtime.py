@@ -9,7 +9,7 @@ Programmatic use (tests, the supervisor)::
     emu = RealtimeEmulator(load_suite("build/suite.json"))          # port="pty" (default)
     emu.start()                       # builds (cached), starts the tick thread; returns at once
     print(emu.port_path)              # e.g. /dev/pts/7  -> serial.Serial(emu.port_path, 921600)
-    ...                               # talk to it with pyserial + generator.codegen.protocol.FrameDecoder
+    ...                               # talk to it with pyserial + generator.core.wire.FrameDecoder
     print(emu.stats())                # ticks, late_ticks, worst_lag_s, bytes out/in/dropped, ...
     emu.stop()                        # or: with RealtimeEmulator(...) as emu: ...
 
@@ -68,7 +68,7 @@ MAX_QUEUE_S = 0.1                   # link time of bytes that may wait in a sock
 
 def telemetry_bytes_per_sample() -> float:
     """Wire bytes of one telemetry record in full batches (header, CRC, COBS, delimiters)."""
-    from generator.codegen import protocol as pr
+    from generator.core import wire as pr
     msg = pr.BY_NAME["telemetry"]
     body = pr.HEADER_LEN + msg.fixed_len + msg.max_records * msg.record_len + pr.CRC_LEN
     wire = body + body // 254 + 1 + 2
@@ -120,7 +120,7 @@ def complete_frames(buf) -> int:
 
 def count_samples(data) -> tuple[int, int]:
     """(frames, telemetry records) in whole frames of board bytes (what a drop loses)."""
-    from generator.codegen import protocol as pr
+    from generator.core import wire as pr
     tlm = pr.BY_NAME["telemetry"].id
     count_at = pr.HEADER_LEN + 4                    # first_index u32, then count u8
     frames = samples = 0
@@ -326,7 +326,7 @@ class RealtimeEmulator:
         emu = em.Emulator(lib, self.rig_params, seed=self.seed, n_per_rev=table.size)
         self.controllers = emu.controller_names()                    # the board's own names
         if self.initial_controller is not None:
-            from generator.codegen import protocol as pr
+            from generator.core import wire as pr
             # before the first tick: a plain select.  seq 0xFF, so that a client's first command
             # (which the board would de-duplicate against the last one) is unlikely to collide
             emu.command(pr.encode_set_controller(0xFF, self.controllers.index(self.initial_controller)))

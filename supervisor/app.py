@@ -21,7 +21,7 @@ from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
 from textual.widgets import Footer, Header, Input, Label, Static
 
-from generator.codegen import protocol
+from generator.core import wire as protocol
 from generator.core.timebase import TICK_S
 
 from . import health, panels, safety

@@ -20,7 +20,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
-from generator.codegen import protocol
+from generator.core import wire as protocol
 
 REASON_TEXT = {v: protocol.REASON_TEXT.get(k) or k.lower().replace("_", " ") for k, v in protocol.REASON.items()}
 RESULT_NAME = {v: k for k, v in protocol.RESULT.items()}

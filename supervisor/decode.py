@@ -15,7 +15,7 @@ import struct
 
 import numpy as np
 
-from generator.codegen import protocol
+from generator.core import wire as protocol
 
 TLM = protocol.BY_NAME["telemetry"]
 _NP = {"u8": "u1", "u16": "<u2", "u32": "<u4", "i32": "<i4", "f32": "<f4"}

@@ -11,7 +11,7 @@ from generator.core.timebase import TICK_S
 import csv
 import json
 
-from generator.codegen import protocol
+from generator.core import wire as protocol
 from generator.core.errors import InputError
 
 from .recording import read_recording, split_events

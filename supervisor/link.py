@@ -14,7 +14,7 @@ import struct
 import threading
 import time
 
-from generator.codegen import protocol
+from generator.core import wire as protocol
 from generator.core.timebase import TICK_S
 
 from .recording import read_recording, split_events

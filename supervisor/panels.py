@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from rich.text import Text
 
-from generator.codegen import protocol
+from generator.core import wire as protocol
 
 from . import health
 from .safety import controller_names

@@ -26,7 +26,7 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-from generator.codegen import protocol
+from generator.core import wire as protocol
 from generator.core.errors import InputError
 
 MAGIC = b"HYDRACAM-REC 1\n"

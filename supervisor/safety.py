@@ -48,7 +48,7 @@ def check_controller(name: str, board: BoardInfo, link: LinkInfo) -> tuple[str |
 
 def check_resume(board: BoardInfo, link: LinkInfo) -> str | None:
     """Resume from the hold; the board checks the same and says why in its ACK."""
-    from generator.codegen import protocol
+    from generator.core import wire as protocol
     why = link_refusal(link)
     if why:
         return why
@@ -83,7 +83,7 @@ def parse_scale_request(text) -> tuple[float, float | None]:
 def check_scale_rate(rate: float, link: LinkInfo) -> str | None:
     """The protocol's range for set_scale_rate; the board rejects a rate above its build's own
     maximum (scale_rate_per_s) with 'out of range'."""
-    from generator.codegen.protocol import BY_NAME
+    from generator.core.wire import BY_NAME
     why = link_refusal(link)
     if why:
         return why

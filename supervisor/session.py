@@ -12,7 +12,7 @@ import threading
 import time
 from dataclasses import fields
 
-from generator.codegen import protocol
+from generator.core import wire as protocol
 
 from .commands import CommandDesk
 from .decode import BulkDecoder

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from generator.codegen import protocol
+from generator.core import wire as protocol
 
 from .cycles import CycleTracker
 from .decode import RECORD_DTYPE, records_array

@@ -12,7 +12,8 @@ import pytest
 
 import test_firmware_safety as safety
 from generator.codegen import render as fw
-from generator.codegen import fwmodel, protocol as pr
+from generator.codegen import fwmodel
+from generator.core import wire as pr
 from generator.core.cam import CamReference
 from sim.rig import Rig
 

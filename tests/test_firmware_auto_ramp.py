@@ -33,7 +33,7 @@ import shutil
 import numpy as np
 import pytest
 
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 from generator.core.cam import CamReference
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import test_firmware_auto_ramp as ramp
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 from generator.core.cam import CamReference
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")

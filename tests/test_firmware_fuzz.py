@@ -22,7 +22,7 @@ import pytest
 
 import fw_fixtures as fx
 from generator.codegen import render as fw
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 
 CORPUS = Path(__file__).resolve().parent / "fuzz_corpus"
 FUZZ_SECONDS = int(os.environ.get("HYDRACAM_FUZZ_SECONDS", "20"))

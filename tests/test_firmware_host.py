@@ -9,7 +9,7 @@ import pytest
 
 import fw_fixtures as fx
 from generator.codegen import render as fw
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed: cannot build the host firmware")
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import fw_fixtures as fx
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 from generator.codegen import render as fw
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import fw_fixtures as fx
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 from generator.codegen import render as fw
 from generator.codegen import selection
 from generator.codegen.fwmodel import build_firmware_model

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from generator.codegen import render as fw
-from generator.codegen import fwmodel, protocol as pr
+from generator.codegen import fwmodel
+from generator.core import wire as pr
 from generator.core.cam import CamReference
 from sim.rig import Rig
 

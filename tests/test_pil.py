@@ -15,7 +15,8 @@ import time
 import numpy as np
 import pytest
 
-from generator.codegen import render as firmware, protocol as pr
+from generator.codegen import render as firmware
+from generator.core import wire as pr
 from sim import pil
 
 pytestmark = pytest.mark.skipif(pil.missing_tools() is not None, reason=f"PIL: {pil.missing_tools()}")

@@ -1,5 +1,5 @@
-"""The PIL frames of generator/codegen/protocol.py (no QEMU needed): same family, own message table."""
-from generator.codegen import protocol as pr
+"""The PIL frames of generator/core/wire.py (no QEMU needed): same family, own message table."""
+from generator.core import wire as pr
 
 
 def test_pil_frames_round_trip_and_stay_off_the_telemetry_link():

@@ -4,7 +4,7 @@ import struct
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 
 
 def test_crc_check_value_and_cobs():

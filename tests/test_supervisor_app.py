@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from generator.codegen import protocol
+from generator.core import wire as protocol
 from supervisor.app import SupervisorApp
 from supervisor.link import ReplayLink, SerialLink
 from supervisor.recording import read_recording

@@ -10,7 +10,7 @@ import struct
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 from supervisor.decode import RECORD_DTYPE, BulkDecoder, records_array
 from supervisor.state import TelemetryState
 from test_supervisor_decoder import REC, _flip, _frame, ops

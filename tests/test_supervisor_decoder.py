@@ -7,7 +7,7 @@ collision of a corrupted frame (probability 2^-16 each) cannot make the test fla
 """
 from hypothesis import given, settings, strategies as st
 
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 
 REC = {"ref_m": 1e-3, "pos_counts": 5, "err_m": 1e-6, "v3m_m": 0.0, "u_rc_m": 0.0, "u_ff_m": 0.0,
        "controller": 1, "plugins": 3, "status": 0, "faults": 0}

@@ -1,5 +1,5 @@
 """Command bookkeeping and refusals without a board: pending, retried with the same seq, timeout."""
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 from supervisor import safety
 from supervisor.commands import CommandDesk
 from supervisor.state import BoardInfo, LinkInfo

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from generator.codegen import protocol
+from generator.core import wire as protocol
 from supervisor.link import ReplayLink
 from supervisor.recording import read_recording, split_events
 from supervisor.session import Session

@@ -171,7 +171,7 @@ def bench_firmware(model: dict, work: Path) -> list[dict]:
 
 def bench_supervisor(suite_path: Path, model: dict, work: Path, runs: int, quick: bool) -> list[dict]:
     """Decoder throughput at the full telemetry rate, its CPU share, and command-ack latency."""
-    from generator.codegen import protocol
+    from generator.core import wire as protocol
 
     from supervisor.decode import BulkDecoder
 
@@ -203,7 +203,7 @@ def ack_latency_s(suite_path: Path, n: int = 10) -> list[float]:
     import serial
 
     from sim.realtime import RealtimeEmulator
-    from generator.codegen import protocol
+    from generator.core import wire as protocol
     from generator.core.suitefile import load_suite
     out = []
     with RealtimeEmulator(load_suite(suite_path)) as emu:
@@ -245,7 +245,7 @@ def _telemetry_stream(model: dict, work: Path, ticks: int) -> dict:
         fw.run(enc[k0:k0 + 100], master[k0:k0 + 100])
         data += fw.read_tx()
     data += fw.read_tx(flush=True)
-    from generator.codegen import protocol
+    from generator.core import wire as protocol
     n_frames = sum(1 for _ in protocol.FrameDecoder().feed(bytes(data)))
     return {"bytes": bytes(data), "frames_per_s": n_frames * 2000 / ticks}
 

@@ -13,10 +13,11 @@ import numpy as np
 from generator.core import records
 from generator.core.errors import InputError, NumericalError
 from generator.core.timebase import TICK_S
+from generator.core import wire as protocol
 
 from generator.design import plugins as plugins_mod
 
-from . import protocol, selection
+from . import selection
 
 SCHEMA = "hydracam-fwmodel/1"
 GENERATOR_VERSION = "0.1.0"

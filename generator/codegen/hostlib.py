@@ -15,7 +15,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from . import protocol
+from generator.core import wire as protocol
 
 
 def header_cdef(text: str) -> str:

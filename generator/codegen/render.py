@@ -18,8 +18,9 @@ from pathlib import Path
 import jinja2
 
 from generator.core.errors import InputError
+from generator.core import wire as protocol
 
-from . import fwmodel, protocol, selection
+from . import fwmodel, selection
 from .hostlib import SIM_COLUMNS, HostFirmware  # noqa: F401  (re-exported: one implementation)
 from .toolchain import (WARN, FirmwareBuildError, arm_size, build_host_library,  # noqa: F401
                         callgrind_instructions, compile_shared)

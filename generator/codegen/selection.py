@@ -27,7 +27,7 @@ import numpy as np
 
 from generator.core.errors import InputError
 
-from .protocol import SELECT_REASON
+from generator.core.wire import SELECT_REASON
 
 MARGIN = 0.05          # the motion's amplitude times 1.05 must fit under the range's top
 HYSTERESIS = 0.10      # switch down only below 90 % of the smaller range's top

@@ -12,8 +12,7 @@ import subprocess
 from pathlib import Path
 
 from generator.core.errors import InputError, NumericalError
-
-from . import protocol
+from generator.core import wire as protocol
 
 # the warnings every generated file compiles clean under (the Makefile renders the same list)
 WARN = ["-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion", "-Wshadow", "-Werror"]

@@ -1,4 +1,4 @@
-"""The one telemetry/command protocol between the board and the supervisor.
+"""The wire schema: the one telemetry/command protocol between the board and the supervisor.
 
 Defined once here; the C encoder/decoder is rendered from these tables (firmware_templates/
 hc_proto.*.j2) and the supervisor decodes with `FrameDecoder` below, so the two cannot drift.
@@ -22,6 +22,10 @@ board's controller names in firmware index order (`names`: ASCII, comma-separate
 NAMES_LEN bytes; `encode_names` / `decode_names`).  Index i of set_controller and of the telemetry
 `controller` field is the i-th name: the supervisor labels and refuses by these names, never by a
 mapping of its own.
+
+It sits in generator.core (stdlib only, imports nothing of the project) because three layers read
+it: generator.codegen renders the C link code from it, sim's emulator and PIL speak it, and the
+supervisor decodes it without importing the code generator.
 
 Why one module of more than 400 lines: it is the single source of the wire format (message
 table, framing, CRC, encoders, the streaming decoder and the C model the templates render);
