@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench install clean toolchain
+.PHONY: demo test bench docs install clean toolchain
 
 # pip's "Location '...' is ignored: it is neither a file nor a directory" lines are about this
 # machine's pip configuration (an extra index without that package), not about the project:
@@ -30,6 +30,10 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/hydracam bench
+
+# docs/figures.json from build/demo and build/bench.json (what exists), then README.md and docs/*.md
+docs: $(STAMP)
+	$(BIN)/hydracam docs
 
 # Optional cross-compiler, QEMU (processor-in-the-loop) and analysers for the firmware targets (Debian packages).
 toolchain:

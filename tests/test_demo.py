@@ -1,4 +1,4 @@
-"""The main job end to end (about 40 s on 2 cores): every stage, the report and its figures."""
+"""The main job end to end (its time on this machine: docs/benchmarks.md, from build/demo/report.json): every stage, the report and its figures."""
 import json
 import re
 

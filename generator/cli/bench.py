@@ -252,6 +252,7 @@ def _telemetry_stream(model: dict, work: Path, ticks: int) -> dict:
 
 def run_bench(quick: bool = False, work: Path | None = None) -> dict:
     runs = 3 if quick else 7
+    load_start = [round(x, 2) for x in os.getloadavg()]
     work = Path(work or "build/bench")
     rows = [bench_rig(2.0 if quick else 10.0, runs)]
     suite_path, times = _suite_for_bench(work, quick)
@@ -270,6 +271,7 @@ def run_bench(quick: bool = False, work: Path | None = None) -> dict:
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cpus": os.cpu_count(), "python": platform.python_version()},
         "quick": quick,
+        "load_average": {"start": load_start, "end": [round(x, 2) for x in os.getloadavg()]},
         "rows": rows,
     }
 

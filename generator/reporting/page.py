@@ -137,7 +137,19 @@ def report_markdown(run: dict, recs: list[F.FigureRecord], meta: dict) -> str:
     return "\n".join(md) + "\n"
 
 
-def write_report(out: Path, *, rig=None, cam=None, seed: int = 0, times=None) -> dict:
+def run_stamp(jobs=None) -> dict:
+    """When and on what the run's times were taken (a timing without its machine is no figure);
+    jobs: the worker processes the run used (None: one per core)."""
+    import os
+    import platform
+    from datetime import datetime, timezone
+    return {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+                        "cpus": os.cpu_count(), "python": platform.python_version()},
+            "load_average": [round(x, 2) for x in os.getloadavg()], "jobs": jobs or os.cpu_count()}
+
+
+def write_report(out: Path, *, rig=None, cam=None, seed: int = 0, times=None, jobs=None) -> dict:
     """Figures, report.md, report.html and report.json of the run in out (the result files only)."""
     from sim.rigparams import load_rig
 
@@ -153,5 +165,6 @@ def write_report(out: Path, *, rig=None, cam=None, seed: int = 0, times=None) ->
     md_path.write_text(md)
     html_path.write_text(md_to_html(md))
     (out / "report.json").write_text(json.dumps(
-        {"figures": [r.to_json() for r in recs], "times": meta["times"]}, indent=1, ensure_ascii=False))
+        {"figures": [r.to_json() for r in recs], "times": meta["times"], "run": run_stamp(jobs)},
+        indent=1, ensure_ascii=False))
     return {"md": md_path, "html": html_path, "figures": recs}

@@ -12,7 +12,8 @@ from pathlib import Path
 def write_report(out: Path, args, times: dict) -> dict:
     """report.md / report.html / report.json and the figures of the run in out."""
     from .page import write_report as write
-    return write(Path(out), rig=args.rig, cam=args.cam, seed=args.seed, times=times)
+    return write(Path(out), rig=args.rig, cam=args.cam, seed=args.seed, times=times,
+                 jobs=getattr(args, "jobs", None))
 
 
 def console_summary(doc, val, t3) -> str:
