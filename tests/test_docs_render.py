@@ -86,3 +86,21 @@ def test_the_drift_comparison_can_fail(figures):
     fresh = copy.deepcopy(stored)
     fresh["table3"]["A"]["0.1"]["unstable"] = not fresh["table3"]["A"]["0.1"]["unstable"]
     assert docs.compare_deterministic(stored, fresh)
+
+
+def test_a_marginal_plug_in_choice_is_noted_not_failed(figures):
+    """A repetitive plug-in chosen within RC_MARGINAL of its stability bound may be chosen otherwise
+    after a rounding-level change: that controller's Table III is then another design's and is
+    not compared (said in the notes); a non-marginal change of choice fails."""
+    stored = {k: copy.deepcopy(figures[k]) for k in ("table1", "table2", "table3")}
+    fresh = copy.deepcopy(stored)
+    name = min(stored["table1"], key=lambda n: stored["table1"][n]["rc_margin"])
+    fresh["table1"][name]["k_r"] = 0.123
+    fresh["table3"][name]["1"]["long"]["rms_mean"] *= 3
+    stored["table1"][name]["rc_margin"] = docs.RC_MARGINAL / 2
+    notes = []
+    assert docs.compare_deterministic(stored, fresh, notes) == []
+    assert len(notes) == 1 and name in notes[0]
+    stored["table1"][name]["rc_margin"] = fresh["table1"][name]["rc_margin"] = 2 * docs.RC_MARGINAL
+    bad = docs.compare_deterministic(stored, fresh)
+    assert any("repetitive plug-in" in b for b in bad) and any("Table III" in b for b in bad)

@@ -235,7 +235,12 @@ def frf_figures(frf) -> dict:
            "phase_100hz_deg": [_r(float(np.interp(np.log(100.0), lf, phase[i])), 4) for i in range(amps.size)]}
     low = mag_db[0]
     below = np.nonzero(low < low[0] - 3.0)[0]
-    out["bw_3db_hz_smallest"] = _r(float(f[below[0]]), 3) if below.size else None
+    if below.size and below[0] > 0:       # the -3 dB crossing, interpolated in log frequency
+        k = below[0]
+        t = (low[0] - 3.0 - low[k - 1]) / (low[k] - low[k - 1])
+        out["bw_3db_hz_smallest"] = _r(float(np.exp(lf[k - 1] + t * (lf[k] - lf[k - 1]))), 3)
+    else:
+        out["bw_3db_hz_smallest"] = None
     band = (f >= 20) & (f <= 200)
     out["spread_20_200_db"] = _r(float(np.max(np.ptp(mag_db[:, band], axis=0))), 2)
     out["spread_20_200_deg"] = _r(float(np.max(np.ptp(phase[:, band], axis=0))), 2)
@@ -315,6 +320,7 @@ def derived(fig: dict) -> dict:
            "table1_f_over_a": _r(t1["F"]["inv_tau"] / t1["A"]["inv_tau"], 2),
            "rp_peak_max": max(t1[n]["rp_peak"] for n in names),
            "col2": "/".join("none" if t1[n]["col2_mm"] is None else f"{t1[n]['col2_mm']:g}" for n in names)}
+    out["table2_unstable"] = [f"{n} at {a} mm" for n in names for a, x in fig["table2"][n].items() if x is None]
     from generator.core import paper
     out["paper_table1_f_over_a"] = _r(paper.TABLE1_BREAK_RAD_S["F"] / paper.TABLE1_BREAK_RAD_S["A"], 2)
     out["paper_full_a_over_f_rms"] = _r(paper.TABLE3[1.0]["A"][2] / paper.TABLE3[1.0]["F"][2], 2)
