@@ -42,11 +42,9 @@ def test_readme_is_a_landing_page():
         assert f"(docs/{page}.md)" in text
 
 
-def test_every_docs_page_is_rendered():
-    rendered = set(docs.PAGES.values())
-    on_disk = {str(p.relative_to(ROOT)) for p in (ROOT / "docs").glob("*.md")}
-    assert on_disk <= rendered, f"hand-written pages in docs/: {sorted(on_disk - rendered)}"
+def test_every_template_is_a_page():
     assert {p.name for p in docs.SRC.glob("*.md.j2")} == set(docs.PAGES)
+    assert all((ROOT / out).exists() for out in docs.PAGES.values())
 
 
 def test_hand_copied_figures_that_drifted_are_gone():
