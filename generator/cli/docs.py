@@ -76,9 +76,8 @@ def run(args: argparse.Namespace) -> int:
         fig_path.write_text(docs.dumps(fig))
         print(f"wrote {fig_path}")
         fig = json.loads(fig_path.read_text())          # render what the file holds, as --check does
-        if demo is not None:
-            for name in docs.copy_images(demo):
-                print(f"copied {name}")
+        for name in docs.copy_images(demo, campaign):
+            print(f"copied {name}")
     if args.check:
         stale = docs.stale_pages(fig)
         for rel in stale:

@@ -395,13 +395,16 @@ def collect(old: dict | None, demo: Path | None = None, bench: Path | None = Non
 IMAGES = ("fig2_frf.png", "fig5_sensitivity_A.png", "fig6_sensitivity_F.png", "fig10_errors.png")
 
 
-def copy_images(demo: Path, dest: Path = PROJECT / "docs" / "figures") -> list[str]:
-    """The demo's report figures the pages show, next to the pages (so pictures and figures are
-    of one run); returns the names copied."""
+def copy_images(demo: Path | None, campaign: Path | None = None,
+                dest: Path = PROJECT / "docs" / "figures") -> list[str]:
+    """The demo's report figures and the campaign's RMS histogram the pages show, next to the
+    pages (so pictures and figures are of one run); returns the names copied."""
     import shutil
+    pairs = [(Path(demo) / "figures" / name, name) for name in IMAGES] if demo is not None else []
+    if campaign is not None:
+        pairs.append((Path(campaign) / "figures" / "hist_rms.png", "campaign_rms.png"))
     done = []
-    for name in IMAGES:
-        src = Path(demo) / "figures" / name
+    for src, name in pairs:
         if src.exists():
             dest.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(src, dest / name)
