@@ -24,8 +24,9 @@ numbers (bit for bit on every Table III case of the default suite, seed 0).  The
 into the rig model (about 97 %: ten RK4 sub-steps a tick), not into the firmware.
 
 Built libraries are cached in build/emu/<hash>/ (hash of suite, cam table, configuration,
-target and every source that goes into the build); each Emulator loads a private copy, since the
-firmware's and this loop's state are static.
+target and every source that goes into the build); the library is loaded once per process and
+each Emulator owns its instance (hc_emu_t: the firmware's hc_t, the rig and the HAL state), so
+any number of emulators run side by side.
 """
 from __future__ import annotations
 
@@ -177,7 +178,7 @@ def _cdef(tree: Path) -> str:
 @functools.lru_cache(maxsize=4)
 def _ffi(cdef: str):
     """One parsed declaration set per process and layout (parsing costs more than a short run);
-    each Emulator still dlopens its own copy of the library, so the C state stays private."""
+    each Emulator owns its own instance memory, so the C state stays private."""
     import cffi
     ffi = cffi.FFI()
     ffi.cdef(cdef)
@@ -185,7 +186,7 @@ def _ffi(cdef: str):
 
 
 class Emulator(FirmwareLib):
-    """One emulated board + rig (a private copy of the library: static C state per instance).
+    """One emulated board + rig: its own hc_emu_t instance on the shared library.
 
     Typical use: send commands with command(), then track() (batch) or run() chunks (real time)
     and read_tx() what the board's UART would send (generator.codegen.hostlib.FirmwareLib)."""
@@ -193,7 +194,11 @@ class Emulator(FirmwareLib):
     def __init__(self, lib_path, rig_params=None, seed: int = 0, n_per_rev: int = 200):
         from .rigparams import load_rig
         self.params = rig_params or load_rig()
-        super().__init__(_ffi(_cdef(Path(lib_path).parent)), lib_path)
+        from generator.codegen.hostlib import load_library, new_instance
+        ffi = _ffi(_cdef(Path(lib_path).parent))
+        lib = load_library(ffi, lib_path)
+        self._emu_owner, self.emu = new_instance(ffi, "hc_emu_t", lib.hc_emu_size())
+        super().__init__(ffi, lib_path, hc=lib.hc_emu_firmware(self.emu))
         self._p = c_rig_params(self.ffi, self.lib, self.params)
         self.n_per_rev = int(n_per_rev)
         self.reset(seed)
@@ -205,12 +210,12 @@ class Emulator(FirmwareLib):
     def reset(self, seed: int = 0) -> None:
         """Firmware hc_init() and a fresh rig at null with this noise seed; master at angle 0."""
         self.seed = int(seed)
-        self.lib.hc_emu_init(self._p, self.seed & 0xFFFFFFFFFFFFFFFF, MASTER_COUNTS_PER_TICK,
+        self.lib.hc_emu_init(self.emu, self._p, self.seed & 0xFFFFFFFFFFFFFFFF, MASTER_COUNTS_PER_TICK,
                              MASTER_COUNTS_PER_TICK * self.n_per_rev)
 
     def run(self, n: int) -> int:
         """n ticks, nothing recorded; returns the ticks since reset."""
-        return int(self.lib.hc_emu_run(int(n)))
+        return int(self.lib.hc_emu_run(self.emu, int(n)))
 
     def track(self, r_next: np.ndarray, divergence_m: float = DIVERGENCE_M) -> dict:
         """len(r_next) ticks of closed-loop tracking in one C call (see hc_emu_track)."""
@@ -219,24 +224,24 @@ class Emulator(FirmwareLib):
         r, y, v = np.zeros(n), np.zeros(n), np.zeros(n)
         reason = self.ffi.new("int32_t *")
         dp = lambda a: self.ffi.cast("double *", self.ffi.from_buffer(a))
-        done = int(self.lib.hc_emu_track(n, dp(rn), float(divergence_m), dp(r), dp(y), dp(v), reason))
+        done = int(self.lib.hc_emu_track(self.emu, n, dp(rn), float(divergence_m), dp(r), dp(y), dp(v), reason))
         return {"r_m": r[:done], "y_m": y[:done], "v_m": v[:done], "ticks": done, "reason": int(reason[0])}
 
     def set_supply_scale(self, scale: float) -> None:
-        self.lib.hc_emu_set_supply_scale(float(scale))
+        self.lib.hc_emu_set_supply_scale(self.emu, float(scale))
 
     def rig_out(self) -> dict:
-        o = self.lib.hc_emu_status_get().out
+        o = self.lib.hc_emu_status_get(self.emu).out
         return {k: getattr(o, k) for k, _ in self.ffi.typeof("hc_rig_out").fields}
 
     def saturation(self) -> dict:
         """Share of the ticks since reset with the rig saturated (sim.verdicts.saturation_shares)."""
         from .verdicts import saturation_shares
-        return saturation_shares(self.lib.hc_emu_rig().sat)
+        return saturation_shares(self.lib.hc_emu_rig(self.emu).sat)
 
     @property
     def ticks(self) -> int:
-        return int(self.lib.hc_emu_status_get().ticks)
+        return int(self.lib.hc_emu_status_get(self.emu).ticks)
 
 
 # --- the suite as firmware ----------------------------------------------------------------------
@@ -365,7 +370,7 @@ def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None,
             check_config()
         state["k"] += rec["ticks"]
         why = ""
-        first = emu.lib.hc_signals().first_fault
+        first = emu.sig.first_fault
         if first:
             why = f"fault: {fault_name(first)}"
         elif rec["reason"]:
@@ -378,7 +383,7 @@ def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None,
     wall = time.perf_counter() - t0
     out = {"engine": "c", "sim_s": state["k"] * emu.dt, "wall_s": wall,
            "settle_cycles": st.settle_cycles, "steady": st.steady,
-           "fault": fault_name(emu.lib.hc_signals().first_fault),
+           "fault": fault_name(emu.sig.first_fault),
            "saturation": emu.saturation()}
     if st.reason:
         return {"metrics": {}, "unstable": True, "error_m": None, "reason": st.reason, **out}

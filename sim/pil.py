@@ -155,6 +155,32 @@ def bench_instructions(model: dict, steps: int = 400, plugins: bool = True,
     return float(instructions(vals["counts"] - per_read * vals["steps"], shift)) / vals["steps"]
 
 
+def overrun_run(model: dict, ticks: int = 20, long_tick: int = 0, shift: int = ICOUNT_SHIFT) -> dict:
+    """The image's overrun test mode (main_qemu.c `overrun N B`): `ticks` ticks from the SysTick
+    interrupt at 1/dt on synthetic inputs, tick `long_tick` (1-based; 0 none) made longer than a
+    period (it busy-waits until SysTick has wrapped once more).  Returns what the target printed:
+    ticks, overruns (the handler saw SysTick pending, ICSR.PENDSTSET, as it ended), faults and
+    first_fault (hc_signals() at the end).  QEMU runs with -icount sleep=off: while the core waits
+    for the next tick (WFI) the virtual clock jumps to it instead of following the host's clock,
+    so a loaded host cannot make a tick start late (which the target would rightly count)."""
+    why = missing_tools()
+    if why:
+        raise NumericalError(f"the overrun test needs {why}")
+    elf = build_image(model, {"fade_ticks": 1})
+    cmd = [QEMU, "-M", MACHINE, "-display", "none", "-monitor", "none", "-serial", "null",
+           "-serial", "null", "-kernel", str(elf), "-icount", f"shift={shift},sleep=off", "-semihosting-config",
+           f"enable=on,target=native,arg=hc,arg=overrun,arg={int(ticks)},arg={int(long_tick)}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, preexec_fn=_die_with_parent)
+    vals = {}
+    for line in (proc.stdout + proc.stderr).splitlines():     # semihosting writes to stderr
+        parts = line.split()
+        if len(parts) == 3 and parts[0] == "hc_overrun":
+            vals[parts[1]] = int(parts[2])
+    if proc.returncode != 0 or "overruns" not in vals:
+        raise NumericalError(f"QEMU overrun run failed (status {proc.returncode}): {proc.stdout}{proc.stderr}")
+    return vals
+
+
 # --- one QEMU process -------------------------------------------------------------------------
 class QemuTarget:
     """qemu-system-arm running the image in `mode` ("pil" or "free").

@@ -104,12 +104,12 @@ def _run(board, first_command: bytes, seed: int = 0) -> dict:
         k0 = j * CMD_TICKS
         if j in commands:
             emu.command(commands[j])
-        s_now = emu.lib.hc_signals().cam_scale
+        s_now = emu.sig.cam_scale
         r_next = s_now * table[(k0 + 1 + np.arange(CMD_TICKS)) % n_rev]
         rec = emu.track(r_next)
         assert rec["ticks"] == CMD_TICKS, f"run ended at tick {k0 + rec['ticks']}: reason {rec['reason']}"
         e[k0:k0 + CMD_TICKS] = rec["r_m"] - rec["y_m"]
-        sig = emu.lib.hc_signals()
+        sig = emu.sig
         scale[j], ctl[j] = sig.cam_scale, sig.controller
         assert sig.faults == 0, (f"fault {em.fault_name(sig.faults)} by tick {k0 + CMD_TICKS} (scale "
                                  f"{sig.cam_scale:.3f}, controller {sig.controller})")

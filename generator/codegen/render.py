@@ -29,7 +29,7 @@ TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "firmware_templates"
 # supervision, hc_link.c the background link; hc_shared.h what they share, hc_ring.h the SPSC ring
 CORE_C = ["hc_ctrl.c", "hc_safety.c", "hc_link.c", "hc_dsp.c", "hc_data.c", "hc_proto.c", "hc_select.c"]
 COMMON = ["hc_types.h", "hc_config.h", "hc_dsp.h", "hc_dsp.c", "hc_data.h", "hc_data.c", "hc_proto.h",
-          "hc_proto.c", "hc_hal.h", "hc_ctrl.h", "hc_ring.h", "hc_shared.h", "hc_ctrl.c", "hc_safety.c",
+          "hc_proto.c", "hc_hal.h", "hc_ctrl.h", "hc_instance.h", "hc_ring.h", "hc_shared.h", "hc_ctrl.c", "hc_safety.c",
           "hc_link.c", "hc_select.h", "hc_select.c", "Makefile", "README.md"]
 
 # sim targets also carry the fault-injection hook (hc_sim_poison), the fuzz target and a

@@ -103,11 +103,11 @@ def callgrind_instructions(model: dict, work_dir, plugins: bool = True, steps: i
     frame = protocol.encode_set_plugins(1, plugins, plugins)
     (work / "cg_main.c").write_text(
         "/* callgrind driver (not generated firmware) */\n#include <stdint.h>\n#include \"hc_ctrl.h\"\n"
-        "void hc_sim_set_inputs(int32_t e, uint32_t m);\nint main(void)\n{\n"
+        "static hc_t fw;\nint main(void)\n{\n"
         "    static const uint8_t f[] = {" + ", ".join(f"{b}u" for b in frame) + "};\n"
-        f"    uint32_t k;\n    hc_init();\n    hc_rx_bytes(f, sizeof f);\n"
+        f"    uint32_t k;\n    hc_init(&fw);\n    hc_rx_bytes(&fw, f, sizeof f);\n"
         f"    for (k = 0u; k < {steps}u; k++) {{\n"
-        "        hc_sim_set_inputs((int32_t)(k % 7u), (k * 64u) % 12800u);\n        hc_step();\n    }\n"
+        "        (void)hc_step(&fw, (int32_t)(k % 7u), (k * 64u) % 12800u);\n    }\n"
         "    return 0;\n}\n")
     exe = work / "cg_main"
     srcs = [str(work / f) for f in CORE_C + ["hc_hal_sim.c", "cg_main.c"]]

@@ -7,14 +7,16 @@
  *   hc_hal_read_master   a master (spindle) encoder turning at a constant whole number of
  *                        counts per tick, so the firmware's cam table is sampled exactly
  *   hc_hal_write_dac     v_3m, held by the rig over the next control period (zero-order hold)
- * Like the firmware, all state is static: load a private copy of the library per emulator.
- * The loops are here, not in Python (one cffi call per run or per real-time chunk).
+ * One emulator is one hc_emu_t (the firmware instance, the rig and this HAL's state), owned by the
+ * caller (hc_emu_size() bytes): any number run side by side in one process, on one copy of the
+ * library.  The loops are here, not in Python (one cffi call per run or per real-time chunk).
  */
 #ifndef HC_EMU_LOOP_H
 #define HC_EMU_LOOP_H
 
 #include <stdint.h>
 
+#include "hc_ctrl.h"
 #include "rig.h"
 
 /* why a tracking run stopped early (hc_emu_track's *reason) */
@@ -30,26 +32,35 @@ typedef struct {
     hc_rig_out out;          /* rig outputs after the last period */
 } hc_emu_status;
 
+/* the emulator instance: firmware (hc_t), rig and HAL state (its layout is emu_loop.c's) */
+typedef struct hc_emu_s hc_emu_t;
+
+/* sizeof(hc_emu_t), for the caller that allocates it */
+uint32_t hc_emu_size(void);
+
+/* the instance's firmware, for the link calls of hc_ctrl.h (commands, telemetry, signals) */
+hc_t *hc_emu_firmware(hc_emu_t *e);
+
 /* Reset firmware (hc_init) and rig (hc_rig_init with seed); master at angle 0. */
-void hc_emu_init(const hc_rig_params *p, uint64_t seed, uint32_t master_step, uint32_t master_cpr);
+void hc_emu_init(hc_emu_t *e, const hc_rig_params *p, uint64_t seed, uint32_t master_step, uint32_t master_cpr);
 
 /* Closed-loop tracking for up to n ticks, mirroring sim.closedloop.run_loop: per tick k the
  * firmware reads y[k] (the encoder after tick k-1), computes v_3m[k], then the rig advances one
  * period.  Records r[k], y[k] (firmware signals) and v[k] (any array may be NULL).  Stops after
  * tick k when the new encoder reading is not finite, differs from r_next[k] by more than
  * divergence_m, or the piston reached an end stop; returns the ticks run, *reason one of HC_EMU_. */
-int64_t hc_emu_track(int64_t n, const double *r_next, double divergence_m,
+int64_t hc_emu_track(hc_emu_t *e, int64_t n, const double *r_next, double divergence_m,
                      double *r_m, double *y_m, double *v_m, int32_t *reason);
 
 /* Run n ticks with nothing recorded (real-time chunks); returns the total ticks since init. */
-uint64_t hc_emu_run(uint32_t n);
+uint64_t hc_emu_run(hc_emu_t *e, uint32_t n);
 
 /* Fault injection: supply pressure factor (1 = nominal). */
-void hc_emu_set_supply_scale(double scale);
+void hc_emu_set_supply_scale(hc_emu_t *e, double scale);
 
-const hc_emu_status *hc_emu_status_get(void);
+const hc_emu_status *hc_emu_status_get(const hc_emu_t *e);
 
 /* The emulated rig (its saturation counters and limits, sim/verdicts.py). */
-hc_rig *hc_emu_rig(void);
+hc_rig *hc_emu_rig(hc_emu_t *e);
 
 #endif /* HC_EMU_LOOP_H */
