@@ -12,7 +12,8 @@ import shutil
 import numpy as np
 import pytest
 
-from generator.codegen import protocol as pr, render as fw
+from generator.codegen import render as fw
+from generator.core import wire as pr
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 

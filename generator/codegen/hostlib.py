@@ -14,7 +14,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from . import protocol
+from generator.core import wire as protocol
 
 
 def header_cdef(text: str) -> str:
