@@ -337,9 +337,10 @@ def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None,
     from generator.core.metrics import PAPER_CYCLES, tracking_metrics
 
     from .rigparams import load_rig
-    from .steady import settle_and_record
+    from .steady import error_size, settle_and_record
     from generator.reference.controllers import BASELINE
-    from .tracking import run_case
+    from .tracking import case_prediction, run_case
+    from .verdicts import is_failed
 
     if case.controller == BASELINE:
         t0 = time.perf_counter()
@@ -374,14 +375,20 @@ def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None,
 
     t0 = time.perf_counter()
     n_rec = max(PAPER_CYCLES, int(getattr(case, "long_cycles", 0)))
-    st = settle_and_record(run, n, case.settle_cycles, n_rec, dt=emu.dt)
+    predicted = case_prediction(suite, case, cycle)
+    st = settle_and_record(run, n, case.settle_cycles, n_rec, dt=emu.dt, predicted=predicted)
     wall = time.perf_counter() - t0
     out = {"engine": "c", "sim_s": state["k"] * emu.dt, "wall_s": wall,
+           "failed": is_failed(st.reason), "size": error_size(st.error_m, n),
+           "predicted_rms_um": predicted[0] * 1e6,
            "settle_cycles": st.settle_cycles, "steady": st.steady,
            "fault": fault_name(emu.lib.hc_signals().first_fault),
            "saturation": emu.saturation()}
     if st.reason:
-        return {"metrics": {}, "unstable": True, "error_m": None, "reason": st.reason, **out}
+        # a failed run (bounded, error far beyond eq. 21) is complete: its figures are kept
+        m = (tracking_metrics(st.error_m[-n_rec * n:][:PAPER_CYCLES * n], n, PAPER_CYCLES)
+             if out["failed"] else {})
+        return {"metrics": m, "unstable": True, "error_m": None, "reason": st.reason, **out}
     recorded = st.error_m[-n_rec * n:]
     first = recorded[:PAPER_CYCLES * n]                  # the paper's five, right after steady state
     if n_rec > PAPER_CYCLES:

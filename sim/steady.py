@@ -51,11 +51,15 @@ RunCycles = Callable[[int], tuple]
 
 
 def settle_and_record(run: RunCycles, n: int, fixed_cycles: int | None = None,
-                      n_record: int = PAPER_CYCLES, dt: float | None = None) -> Settled:
+                      n_record: int = PAPER_CYCLES, dt: float | None = None,
+                      predicted: tuple | None = None) -> Settled:
     """Run to steady state (or fixed_cycles), then n_record more cycles; stops at a failure, and
     a run whose error is still growing at the end is a failure too (growing_at_end), as is one
     whose recorded cycles carry a limit cycle (sim.verdicts.tracking_limit_cycle; checked when
-    the sample period dt is given)."""
+    the sample period dt is given).  With predicted = (RMS m, one cycle m) of the error the
+    nominal model predicts (sim.verdicts.predicted_error_cycle), a bounded run whose recorded
+    error exceeds it by sim.verdicts.ERROR_FACTOR is failed (sim.verdicts.excess_error: reason
+    'failed: ...'; the run is complete, so its size can be kept)."""
     parts: list[np.ndarray] = []
 
     def step(k: int) -> str:
@@ -86,7 +90,22 @@ def settle_and_record(run: RunCycles, n: int, fixed_cycles: int | None = None,
     if not why and dt is not None:
         from .verdicts import tracking_limit_cycle
         why = tracking_limit_cycle(parts[-1], n, dt)
+    if not why and dt is not None and predicted is not None:
+        from .verdicts import excess_error
+        why = excess_error(parts[-1][:PAPER_CYCLES * n], n, dt, predicted[0], predicted[1])
     return done(settle, steady, why)
+
+
+def error_size(error_m, n: int) -> dict:
+    """The size of a run's error whatever its verdict (um): max |e| and RMS over the last whole
+    cycles recorded (up to PAPER_CYCLES), and over the whole run; {} for no samples."""
+    e = np.asarray(error_m, float)
+    if not e.size:
+        return {}
+    k = min(PAPER_CYCLES, e.size // n)
+    last = e[-k * n:] if k else e
+    return {"size_max_um": float(np.max(np.abs(last)) * 1e6), "size_rms_um": float(np.sqrt(np.mean(last ** 2)) * 1e6),
+            "size_cycles": int(k), "run_max_um": float(np.max(np.abs(e)) * 1e6)}
 
 
 def growing_at_end(error_m: np.ndarray) -> bool:

@@ -39,11 +39,12 @@ class TrackingResult:
 
 def track(rig: Rig, controller: ReferenceController, reference_cycle_m: np.ndarray,
           settle_cycles: int | None = None, n_cycles: int = PAPER_CYCLES,
-          long_cycles: int = 0) -> TrackingResult:
+          long_cycles: int = 0, predicted: tuple | None = None) -> TrackingResult:
     """Track a periodic reference (one cycle given) until steady state (sim.steady; or for
     settle_cycles cycles when given), then record n_cycles cycles: the paper's protocol.  With
     long_cycles, the recording goes on to that many cycles; the paper's figures stay those of the
-    first n_cycles, and `long` holds the means over all (generator.core.metrics_long)."""
+    first n_cycles, and `long` holds the means over all (generator.core.metrics_long).  predicted:
+(RMS, cycle) of the error eq. (21) predicts (sim.steady.settle_and_record's excess-error verdict)."""
     n = int(reference_cycle_m.size)
     cycle = np.asarray(reference_cycle_m, float)
     p = controller.preview
@@ -61,13 +62,14 @@ def track(rig: Rig, controller: ReferenceController, reference_cycle_m: np.ndarr
         return rec.error_m, rec.reason if rec.unstable else ""
 
     n_rec = max(n_cycles, int(long_cycles))
-    st = settle_and_record(run, n, settle_cycles, n_rec, dt=rig.dt)
+    st = settle_and_record(run, n, settle_cycles, n_rec, dt=rig.dt, predicted=predicted)
     rec = LoopRecord(np.concatenate([r.reference_m for r in parts]),
                      np.concatenate([r.position_m for r in parts]),
                      np.concatenate([r.command_m for r in parts]), bool(st.reason), st.reason,
                      state["enc"])
     sat = rig.saturation()
-    if rec.unstable:
+    from .verdicts import is_failed
+    if rec.unstable and not is_failed(st.reason):     # a failed run is complete: its figures are kept
         return TrackingResult({}, rec.reference_m.size // n, rec, n, st.settle_cycles, st.steady, sat)
     recorded = rec.error_m[-n_rec * n:]
     res = TrackingResult(tracking_metrics(recorded[:n_cycles * n], n, n_cycles),
@@ -97,6 +99,13 @@ class TrackingCase:
         return f"{self.controller} x{self.scale:g} {'+'.join(self.plugins)}"
 
 
+def case_prediction(suite: dict, case: TrackingCase, reference_cycle_m) -> tuple:
+    """(RMS m, one cycle m) of the error eq. (21) predicts for this case (sim.verdicts)."""
+    from .verdicts import predicted_error_cycle
+    e = predicted_error_cycle(suite["controllers"][case.controller], reference_cycle_m, case.plugins)
+    return float(np.sqrt(np.mean(e ** 2))), e
+
+
 def run_case(suite: dict, case: TrackingCase, rig_params=None, cam_profile_m=None) -> dict:
     """Track the cam with one suite entry on a fresh rig (Python reference loop).
 
@@ -106,16 +115,24 @@ def run_case(suite: dict, case: TrackingCase, rig_params=None, cam_profile_m=Non
 
     from generator.reference.controllers import baseline_controller, reference_controller
 
+    from .steady import error_size
+    from .verdicts import is_failed
+
     ref = CamReference(cam_profile_m, rpm=case.rpm, scale=case.scale)
+    predicted = None
     if case.controller == BASELINE:
         ctrl = baseline_controller(suite, ref.n)
     else:
         ctrl = reference_controller(suite["controllers"][case.controller], case.plugins, ref.n)
+        predicted = case_prediction(suite, case, ref.samples)
     res = track(Rig(rig_params, seed=case.seed), ctrl, ref.samples, settle_cycles=case.settle_cycles,
-                long_cycles=case.long_cycles)
+                long_cycles=case.long_cycles, predicted=predicted)
     out = {"metrics": res.metrics, "unstable": res.unstable, "reason": res.record.reason,
+           "failed": is_failed(res.record.reason),
            "error_m": res.last_cycles_error_m() if not res.unstable else None,
-           "settle_cycles": res.settle_cycles, "steady": res.steady, "saturation": res.saturation}
+           "settle_cycles": res.settle_cycles, "steady": res.steady, "saturation": res.saturation,
+           "size": error_size(res.record.error_m, ref.n),
+           "predicted_rms_um": None if predicted is None else predicted[0] * 1e6}
     if case.long_cycles:
         out["long"] = res.long
     return out

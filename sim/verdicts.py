@@ -19,6 +19,17 @@ floor, whichever is larger) of its final mean, and carries no sustained line of 
 LIMIT_CYCLE_RMS_M.  A step that does not settle is unstable: "limit cycle at N Hz" when its
 residual has a dominant line, "not settled within ..." otherwise.
 
+Error beyond the nominal model (full-scale honesty).  A bounded run can end with millimetres of
+error on a 9.4 mm cam: the limit-cycle test above removes the repeatable part with the mean cycle,
+so an oscillation that locks to the cam's period (its frequency a harmonic of the cam's) passes it.
+The design's own model says what error to expect: eq. (21), S_nom at each harmonic of the
+reference, gives one cycle of predicted error (predicted_error_rms).  A run whose recorded error
+RMS exceeds ERROR_FACTOR times that prediction, or ERROR_FACTOR times ERROR_FLOOR_M when the
+prediction is smaller (the sensor noise and quantisation the linear model does not carry, the
+2-4 um RMS null jitter of the paper's 1/10-scale cells), is failed, with the factor
+(excess_error).  When one cam harmonic carries LINE_SHARE or more of the power the model does
+not predict, the verdict says "oscillation locked to the cam's period at N Hz (harmonic k)".
+
 Saturation.  The rig model counts, at the end of every control period, whether the load pressure
 is near supply, a chamber is at the cavitation floor, the coil current is at its limit, or the
 spool at its stroke limit (hc_sat_limits in sim/csrc/rig.h).  The share of samples of each is
@@ -38,6 +49,9 @@ STEP_SETTLE_S = 0.2
 STEP_BAND = 0.05
 STEP_BAND_MIN_M = 15e-6
 SAT_WARN_SHARE = 0.01
+ERROR_FACTOR = 5.0
+ERROR_FLOOR_M = 10e-6
+FAILED = "failed"
 
 SAT_KEYS = ("load_pressure", "cavitation", "current", "spool_stroke")
 SAT_TEXT = {"load_pressure": "load pressure near supply", "cavitation": "chamber at the cavitation floor",
@@ -45,8 +59,75 @@ SAT_TEXT = {"load_pressure": "load pressure near supply", "cavitation": "chamber
 
 
 def unstable_label(reason: str) -> str:
-    """How a table cell or a console line names an unstable run: 'unstable (limit cycle at 144 Hz)'."""
+    """How a table cell or a console line names a run that did not hold: 'unstable (limit cycle at
+    144 Hz)', or the failed verdict of excess_error as it stands ('failed: error 475 um RMS, ...')."""
+    if reason.startswith(FAILED):
+        return reason
     return f"unstable ({reason})" if reason else "unstable"
+
+
+def is_failed(reason: str) -> bool:
+    """The run was bounded but its error is far beyond the model's prediction (excess_error)."""
+    return bool(reason) and reason.startswith(FAILED)
+
+
+def predicted_error_cycle(entry: dict, reference_cycle_m, plugins=("fb", "rc", "ff")) -> np.ndarray:
+    """One cycle of the tracking error the nominal model predicts for a periodic reference:
+    eq. (21) (S_nom = S_o (1 - P_o K_ff) (1 - Q z^-N) / (1 + Q (M T_o - 1) z^-N)) at each harmonic
+    of the cycle, with the plug-ins given (fb alone: S_o)."""
+    from generator.design import plugins as plug
+    from generator.reference.controllers import plugin_designs
+
+    r = np.asarray(reference_cycle_m, float)
+    n = r.size
+    use_rc, use_ff = "rc" in plugins, "ff" in plugins
+    rc, ff = plugin_designs(entry, n) if (use_rc or use_ff) else (None, None)
+    des = plug.PluginDesign(rc, "", 0.0, ff, 0.0)
+    pz, k = entry["nominal_plant"]["discrete"], entry["kfb_z"]
+    spec = np.fft.rfft(r)
+    omega = 2 * np.pi * np.arange(spec.size) / n
+    omega[0] = 1e-9                         # z = 1: the mean; eq. (21) is continuous there
+    s = plug.s_nom_response(des, pz["num"], pz["den"], k["num"], k["den"], omega, use_rc, use_ff)
+    return np.fft.irfft(np.asarray(s) * spec, n)
+
+
+def predicted_error_rms(entry: dict, reference_cycle_m, plugins=("fb", "rc", "ff")) -> float:
+    """RMS (m) of predicted_error_cycle."""
+    e = predicted_error_cycle(entry, reference_cycle_m, plugins)
+    return float(np.sqrt(np.mean(e ** 2)))
+
+
+def excess_error(error_m, n_per_cycle: int, dt: float, predicted_rms_m: float,
+                 predicted_cycle_m=None) -> str:
+    """'failed: error X um RMS, F x the Y um ... (eq. 21; failed above ERROR_FACTOR x)' when the
+    recorded error's RMS exceeds ERROR_FACTOR x max(prediction, ERROR_FLOOR_M), with "oscillation
+    locked to the cam's period at N Hz (harmonic k)" when one harmonic of the error the model does
+    not predict carries LINE_SHARE of its power; else ''."""
+    e = np.asarray(error_m, float)
+    rms = float(np.sqrt(np.mean(e ** 2))) if e.size else 0.0
+    base = max(float(predicted_rms_m), ERROR_FLOOR_M)
+    if not rms > ERROR_FACTOR * base:
+        return ""
+    text = (f"{FAILED}: error {rms * 1e6:.0f} um RMS, {rms / base:.0f}x the "
+            + (f"{predicted_rms_m * 1e6:.2g} um the nominal model predicts for the cam (eq. 21)"
+               if predicted_rms_m >= ERROR_FLOOR_M else
+               f"{ERROR_FLOOR_M * 1e6:.0f} um noise floor (the nominal model predicts "
+               f"{predicted_rms_m * 1e6:.2g} um, eq. 21)")
+            + f"; failed above {ERROR_FACTOR:g}x")
+    n = int(n_per_cycle)
+    k = e.size // n
+    if k >= 1:
+        mean_cycle = e[-k * n:].reshape(k, n).mean(axis=0)
+        if predicted_cycle_m is not None:
+            mean_cycle = mean_cycle - np.asarray(predicted_cycle_m, float)
+        p = np.abs(np.fft.rfft(mean_cycle)) ** 2
+        p[0] = 0.0
+        if p.sum() > 0:
+            h = int(np.argmax(p))
+            if p[h] >= LINE_SHARE * p.sum() and float(np.sqrt(p[h] * 2) / n) >= LIMIT_CYCLE_RMS_M:
+                text += (f"; oscillation locked to the cam's period at {h / (n * dt):.0f} Hz "
+                         f"(harmonic {h})")
+    return text
 
 
 def spectral_line(x, dt: float) -> tuple[float, float, float]:

@@ -105,3 +105,59 @@ def test_saturation_shares_and_warning():
     assert verdicts.saturation_warning(sat, "F x1") == (
         "warning: F x1: the rig saturates (coil current at its limit 25.0% of the samples)")
     assert verdicts.saturation_warning({k: 0.0 for k in verdicts.SAT_KEYS}) == ""
+
+
+def test_error_within_the_factor_of_the_prediction_is_not_failed():
+    rng = np.random.default_rng(6)
+    e = _cam_error(5, rng)                                      # ~4 um RMS: the nominal rig's size
+    assert verdicts.excess_error(e, N, DT, predicted_rms_m=2e-6) == ""
+    big = 30e-6 * np.sin(2 * np.pi * 2 * np.arange(5 * N) / N)  # 21 um RMS, prediction 20 um: 1.1x
+    assert verdicts.excess_error(big, N, DT, predicted_rms_m=20e-6) == ""
+
+
+def test_millimetres_of_error_on_the_cam_are_failed_with_the_factor():
+    rng = np.random.default_rng(7)
+    k = np.arange(5 * N)
+    # a bounded error spread over many harmonics and noise, 475 um RMS (row "bulk modulus +20 %")
+    e = sum(300e-6 * np.sin(2 * np.pi * h * k / N + h) for h in (3, 7, 11, 19, 23)) + 50e-6 * rng.standard_normal(k.size)
+    rms = np.sqrt(np.mean(e ** 2))
+    why = verdicts.excess_error(e, N, DT, predicted_rms_m=3e-6)
+    factor = rms / verdicts.ERROR_FLOOR_M                      # prediction below the floor: the floor
+    assert why.startswith(f"failed: error {rms * 1e6:.0f} um RMS, {factor:.0f}x the 10 um noise floor")
+    assert "locked" not in why                                 # no single harmonic dominates
+    assert verdicts.is_failed(why) and verdicts.unstable_label(why) == why
+    assert not verdicts.is_failed("limit cycle at 188 Hz")
+
+
+def test_an_oscillation_locked_to_the_cam_period_is_named():
+    rng = np.random.default_rng(8)
+    k = np.arange(5 * N)
+    e = _cam_error(5, rng) + np.sqrt(2) * 1.0e-3 * np.sin(2 * np.pi * 19 * k / N)   # 1 mm RMS at 190 Hz
+    assert verdicts.tracking_limit_cycle(e, N, DT) == ""      # the mean cycle removes it
+    why = verdicts.excess_error(e, N, DT, predicted_rms_m=15e-6)
+    assert why.startswith("failed: error 1000 um RMS, 67x the 15 um the nominal model predicts")
+    assert why.endswith("oscillation locked to the cam's period at 190 Hz (harmonic 19)")
+
+
+def test_the_factor_is_the_stated_one():
+    k = np.arange(5 * N)
+    unit = np.sqrt(2) * np.sin(2 * np.pi * 5 * k / N)          # RMS 1 m
+    base = 20e-6
+    edge = verdicts.ERROR_FACTOR * base
+    assert verdicts.excess_error(0.99 * edge * unit, N, DT, base) == ""
+    assert verdicts.excess_error(1.01 * edge * unit, N, DT, base).startswith("failed")
+
+
+def test_settle_and_record_fails_a_bounded_run_far_beyond_the_prediction():
+    k = np.arange(N)
+    cycle = 2e-3 * np.sin(2 * np.pi * 20 * k / N)               # the same 1.4 mm RMS every cycle
+
+    def run(k_cycles):
+        return np.tile(cycle, k_cycles), ""
+
+    st = steady.settle_and_record(run, N, dt=DT, predicted=(4e-6, np.zeros(N)))
+    assert st.steady and verdicts.is_failed(st.reason) and "harmonic 20" in st.reason
+    st = steady.settle_and_record(run, N, dt=DT)               # without a prediction: not judged
+    assert st.reason == ""
+    size = steady.error_size(st.error_m, N)
+    assert size["size_cycles"] == 5 and size["size_rms_um"] == pytest.approx(2e3 / np.sqrt(2), rel=1e-9)

@@ -26,7 +26,7 @@ from generator.core.progress import Progress
 
 from .draw import Case, all_cases
 from .spec import Campaign
-from .store import METRICS, Store
+from .store import METRICS, SIZES, Store
 
 
 def _payload(payload: dict) -> dict:
@@ -43,7 +43,7 @@ def run_case_task(payload: dict, case: dict) -> dict:
     row = {"case": case["index"], "sample": case["sample"], "controller": case["controller"],
            "scale": case["scale"], "noise_seed": case["noise_seed"], **dict(case["values"]),
            "status": "error", "reason": "", "steady": None, "settle_cycles": None,
-           **{m: None for m in METRICS}}
+           **{m: None for m in METRICS}, **{m: None for m in SIZES}}
     try:
         rig = RigParams(Path(payload["rig_path"]), payload["rig_name"], dict(payload["rig_values"]))
         rig = rig.with_values(**dict(case["values"]))
@@ -57,12 +57,19 @@ def run_case_task(payload: dict, case: dict) -> dict:
     row["steady"] = res.get("steady")
     row["settle_cycles"] = res.get("settle_cycles")
     row["reason"] = res.get("reason") or ""
+    size = res.get("size") or {}
+    row["size_max_um"] = size.get("size_max_um")
+    row["size_rms_um"] = size.get("size_rms_um")
+    row["predicted_rms_um"] = res.get("predicted_rms_um")
     if res.get("fault"):
         row["status"] = f"fault: {res['fault']}"
+    elif res.get("failed"):
+        row["status"] = "failed"          # bounded, but far beyond the model (sim.verdicts.excess_error)
     elif res["unstable"]:
         row["status"] = "unstable"
     else:
         row["status"] = "ok"
+    if res.get("metrics"):
         row.update({m: float(res["metrics"][m]) for m in METRICS})
     return row
 

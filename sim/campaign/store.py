@@ -26,6 +26,9 @@ import pyarrow.parquet as pq
 from generator.core.errors import InputError
 
 METRICS = ("max_um", "rms_um", "c2c_um", "max_std_um", "rms_std_um", "c2c_std_um")
+# the size of every case's error whatever its verdict (sim.steady.error_size), and what eq. (21)
+# predicts for it (sim.verdicts.predicted_error_rms): a failure keeps its size
+SIZES = ("size_max_um", "size_rms_um", "predicted_rms_um")
 RESULTS = "results.parquet"
 MANIFEST = "campaign.json"
 
@@ -38,6 +41,7 @@ def schema(param_names) -> pa.Schema:
     fields += [pa.field("status", pa.string()), pa.field("reason", pa.string()),
                pa.field("steady", pa.bool_()), pa.field("settle_cycles", pa.int64())]
     fields += [pa.field(m, pa.float64()) for m in METRICS]
+    fields += [pa.field(m, pa.float64()) for m in SIZES]
     return pa.schema(fields)
 
 

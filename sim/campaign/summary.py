@@ -96,6 +96,7 @@ def summarize(table, manifest: dict) -> dict:
                     rho, pv = _spearman(x, m[k])
                     corr[p][k] = {"rho": rho, "p": pv}
             g["spearman"] = corr
+            g["worst"] = _worst(cols, sel, params)
             ranked = sorted((p for p in params if corr[p]["rms_um"]["rho"] is not None),
                             key=lambda p: -abs(corr[p]["rms_um"]["rho"]))
             g["strongest"] = ranked[0] if ranked else None
@@ -103,6 +104,27 @@ def summarize(table, manifest: dict) -> dict:
     return {"schema": "hydracam-campaign-summary/1", "name": manifest["name"], "identity": manifest["identity"],
             "n_cases": int(table.num_rows), "parameters": params, "dists": manifest["dists"],
             "rig_values": manifest.get("rig_values"), "groups": groups}
+
+
+WORST = 3
+
+
+def _worst(cols: dict, sel, params) -> list[dict]:
+    """The WORST cases of a group by the size of their error (size_rms_um; an unstable case
+    without a size, e.g. diverged before a whole cycle, first), with their drawn parameters."""
+    idx = np.flatnonzero(sel)
+    if "size_rms_um" not in cols or not idx.size:
+        return []
+    size = np.array([np.inf if v is None else float(v) for v in cols["size_rms_um"][idx]])
+    order = idx[np.argsort(-size, kind="stable")][:WORST]
+    out = []
+    for i in order:
+        v = cols["size_rms_um"][i]
+        out.append({"case": int(cols["case"][i]), "status": str(cols["status"][i]),
+                    "reason": str(cols["reason"][i] or ""),
+                    "size_rms_um": None if v is None else float(v),
+                    "values": {p: float(cols[p][i]) for p in params if p in cols}})
+    return out
 
 
 def _pct(x) -> str:
@@ -125,6 +147,12 @@ def format_summary(doc: dict) -> str:
         bad = {k: v for k, v in g["status"].items() if k != "ok"}
         if bad:
             lines.append("    " + ", ".join(f"{v} {k}" for k, v in bad.items()))
+            for w in g.get("worst", []):
+                if w["status"] == "ok":
+                    continue
+                vals = ", ".join(f"{k} {v:.4g}" for k, v in w["values"].items())
+                size = "-" if w["size_rms_um"] is None else f"{w['size_rms_um']:.0f} um RMS"
+                lines.append(f"    worst: case {w['case']} {w['status']} ({size}): {vals}")
     return "\n".join(lines)
 
 
@@ -220,6 +248,8 @@ def write_report(table, doc: dict, out: Path, sessions: list[dict] | None = None
     """summary.json, figures/*.png and report.html in out."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    from sim.verdicts import ERROR_FACTOR as VERDICT_FACTOR, ERROR_FLOOR_M
+    VERDICT_FLOOR_UM = ERROR_FLOOR_M * 1e6
     pngs = figures(table, doc, out / "figures")
     e = html.escape
     rows = []
@@ -262,6 +292,11 @@ def write_report(table, doc: dict, out: Path, sessions: list[dict] | None = None
                     f"<td>{'-' if not s.get('cases_per_s') else format(s['cases_per_s'], '.2f')}</td>"
                     f"<td>{'-' if not s.get('cases_per_s_per_worker') else format(s['cases_per_s_per_worker'], '.2f')}</td>"
                     f"<td>{s.get('interrupted')}</td></tr>" for s in sessions) + "</table>"
+    worst_rows = "".join(
+        f"<tr><td>{e(_label(g))}</td><td>{w['case']}</td><td>{e(w['status'])}</td>"
+        f"<td>{'-' if w['size_rms_um'] is None else format(w['size_rms_um'], '.1f')}</td>"
+        f"<td>{e(', '.join(f'{k} {v:.4g}' for k, v in w['values'].items()))}</td><td>{e(w['reason'])}</td></tr>"
+        for g in doc["groups"] for w in g.get("worst", []))
     group_heads = "".join(f"<th>{e(_label(g))}</th>" for g in doc["groups"])
     imgs = "".join(f'<p><img src="figures/{p.name}" alt="{e(p.stem)}"></p>' for p in pngs)
     page = f"""<!DOCTYPE html>
@@ -271,8 +306,10 @@ td,th{{border:1px solid #bbb;padding:3px 7px;font-size:90%;text-align:right}}th{
 <h1>Campaign {e(doc['name'])}</h1>
 <p>{doc['n_cases']} cases (identity {e(doc['identity'])}). "Meets the paper": max, RMS and cycle-to-cycle error at or
 below the paper's Table III means for the same controller and scale. "Stable": the case ran to the end with no
-divergence (|e| &gt; 20 mm), end stop or firmware fault; a bounded oscillation counts as stable and shows as an error
-far above the paper's. Percentiles (5 / 50 / 95) and correlations are over the cases that ran to the end; fractions
+divergence (|e| &gt; 20 mm), end stop, firmware fault or limit cycle ("unstable"), and its error RMS within
+{VERDICT_FACTOR:g}x of what the nominal model predicts for the cam (eq. 21, with a {VERDICT_FLOOR_UM:g} um noise floor;
+beyond that it is "failed", an oscillation locked to the cam's period named as such). Every case keeps the size
+of its error (size_rms_um), failures included. Percentiles (5 / 50 / 95) and correlations are over the cases that ran to the end; fractions
 are of all cases. f_h_hz is derived: the hydraulic natural frequency at mid-stroke of each drawn rig.</p>
 <table><tr><th>controller</th><th>scale</th><th>cases</th><th>stable</th><th>paper max / RMS / c2c (um)</th>
 <th>meets the paper</th><th>max (um)</th><th>RMS (um)</th><th>c2c (um)</th><th>status</th></tr>{''.join(rows)}</table>
@@ -281,7 +318,9 @@ are of all cases. f_h_hz is derived: the hydraulic natural frequency at mid-stro
 {imgs}
 <h2>Distributions drawn (rig file units)</h2>
 <table><tr><th>parameter</th><th>dist</th><th>kind</th><th>nominal</th><th>low</th><th>high</th><th>mean</th><th>std</th><th>unit</th></tr>{dist_rows}</table>
-<h2>Cases that did not run to the end ({len(bad)})</h2>
+<h2>Worst rigs per controller and scale (by error RMS)</h2>
+<table><tr><th>group</th><th>case</th><th>status</th><th>error RMS (um)</th><th>drawn values</th><th>reason</th></tr>{worst_rows}</table>
+<h2>Cases not stable: unstable, failed, faulted or in error ({len(bad)})</h2>
 <table><tr><th>case</th><th>controller</th><th>scale</th><th>status</th><th>reason</th></tr>{bad_rows}</table>
 {speed}
 </body></html>
