@@ -114,7 +114,7 @@ def suite_file(tmp_path_factory):
 
 def test_cli_generates_a_tree(main, suite_file, tmp_path, capsys):
     assert main(["generate", "--suite", str(suite_file), "--controllers", "A,F", "--target", "generic-f32",
-                 "--out", str(tmp_path / "fw")]) == 0
+                 "--out", str(tmp_path / "fw"), "--unverified"]) == 0
     assert (tmp_path / "fw" / "hc_ctrl.c").exists()
     data = (tmp_path / "fw" / "hc_data.c").read_text()
     assert "controller A" in data and "controller F" in data and "controller C" not in data

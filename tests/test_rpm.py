@@ -21,7 +21,7 @@ def test_plugins_for_n_keeps_the_stored_design_and_designs_for_another_n(default
 def test_generate_at_300_rpm_is_the_emulated_firmware_and_tracks(default_suite_file, tmp_path):
     out = tmp_path / "fw"
     assert cli.main(["generate", "--suite", str(default_suite_file), "--target", "host", "--rpm", "300",
-                     "--controllers", "F", "--out", str(out)]) == 0
+                     "--controllers", "F", "--out", str(out), "--unverified"]) == 0
     suite = load_suite(default_suite_file)
     model = em.firmware_model(suite, em._cam_table(None, 300.0), ["F"])
     assert model["cam"]["n"] == 400 and model["controllers"][0]["rc"]["n"] == 400

@@ -24,6 +24,7 @@ STAGES = (
     "generator.cli.demo:register",
     "generator.cli.bench:register",
     "generator.cli.campaign:register",
+    "generator.cli.verify:register",
     "generator.cli.pil:register",
 )
 

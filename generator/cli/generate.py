@@ -22,6 +22,11 @@ def register(subparsers) -> None:
     p.add_argument("--validation", default=None,
                    help="validation JSON of this suite (`hydracam validate`): the automatic selection "
                         "uses only the controllers it found valid (default: every generated one)")
+    p.add_argument("--verification", default=None,
+                   help="verification JSON of this suite (`hydracam verify`; default SUITE.verify.json next to "
+                        "the suite): generate refuses a suite whose verification is missing or failed")
+    p.add_argument("--unverified", action="store_true",
+                   help="generate without a passed verification; the generated README then says so at the top")
     p.set_defaults(func=run)
 
 
@@ -54,7 +59,43 @@ def run(args: argparse.Namespace) -> int:
     validation = load_validation(args.validation, suite) if args.validation else None
     model = fwmodel.build_firmware_model(suite, names, table, suite_hash=suite["content_hash"],
                                          validation=validation)
+    unverified = check_verification(args, suite)
     out = Path(args.out or f"build/fw-{args.target}")
     files = firmware.render(model, args.target, out)
+    if unverified:
+        mark_unverified(out / "README.md", unverified)
+        print(f"warning: UNVERIFIED firmware ({unverified})")
     print(f"{len(files)} files for {args.target} ({', '.join(names)}) written to {out}")
     return 0
+
+
+def check_verification(args, suite: dict) -> str:
+    """'' when the suite's verification passed; with --unverified, why it is unverified; else an
+    InputError naming what is missing or which criterion failed."""
+    from sim.campaign.verify import failed_criteria, load_verification, verification_path
+
+    path = Path(args.verification) if args.verification else verification_path(args.suite)
+    try:
+        doc = load_verification(path, suite)
+    except InputError as exc:
+        if args.unverified:
+            return str(exc).split(" (run ")[0]
+        raise
+    bad = failed_criteria(doc)
+    if not bad:
+        return ""
+    why = f"{path}: the suite failed its tolerance spec: {'; '.join(bad)}"
+    if args.unverified:
+        return why
+    raise InputError(why + " (pass --unverified to generate it anyway)")
+
+
+def mark_unverified(readme: Path, why: str) -> None:
+    """'UNVERIFIED' at the top of the generated README (after its do-not-edit banner)."""
+    lines = readme.read_text().splitlines(keepends=True)
+    at = 0
+    if lines and lines[0].startswith("<!--"):
+        at = next((i + 1 for i, ln in enumerate(lines) if "-->" in ln), 0)
+    note = (f"**UNVERIFIED**: this firmware was generated with `--unverified`: {why}. "
+            "Run `hydracam verify --suite SUITE` before it drives a machine.\n\n")
+    readme.write_text("".join(lines[:at]) + note + "".join(lines[at:]))

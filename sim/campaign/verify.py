@@ -1,0 +1,177 @@
+"""Proof before firmware ships: a designed suite against its tolerance spec.
+
+`verify_suite` runs the tolerance campaign (a campaign file, examples/campaign-drift.toml by
+default: oil 20-60 C, tool mass, supply) on the suite with the campaign machinery (Dask, seeded,
+Parquet; sim.campaign.runner), then the corner rigs of issue 25's table (CORNERS: one rig-file
+change at a time, each well inside its catalogue class) for F at every scale of the spec, and
+judges the criteria:
+
+* every controller of the spec (those the firmware's automatic selection offers at its scales,
+  and F) is stable on 100 % of the drawn rigs at each scale;
+* F meets the paper's full-scale figures (Table III: 26 / 6.8 / 4.6 um) on at least
+  MEETS_PAPER_SHARE of them;
+* F is stable on every corner rig at every scale.
+
+"Stable" is the campaign's status "ok": no divergence, fault or limit cycle, and an error within
+sim.verdicts.ERROR_FACTOR of what the nominal model predicts (eq. 21).  The verification file
+(JSON, schema hydracam-verification/1) carries the suite's content hash, the spec's identity, each
+criterion with its figure, the corner rows and `passed`; `hydracam generate` reads it.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+SCHEMA = "hydracam-verification/1"
+DEFAULT_SPEC = Path(__file__).resolve().parents[2] / "examples" / "campaign-drift.toml"
+MEETS_PAPER_SHARE = 0.95
+STABLE_SHARE = 1.0
+PAPER_CONTROLLER = "F"
+
+# issue 25's table: (label, physical cause, {rig value: factor of the nominal rig's value})
+CORNERS = (
+    ("none", "the nominal rig", {}),
+    ("mass -10 %", "a lighter tool", {"actuator_mass": 0.9}),
+    ("bulk modulus +10 %", "less entrained air", {"hydraulics_beta": 1.1}),
+    ("bulk modulus +20 %", "colder oil, less air", {"hydraulics_beta": 1.2}),
+    ("bulk modulus -20 %", "warm oil, more air", {"hydraulics_beta": 0.8}),
+    ("mass -10 % and bulk modulus +10 %", "both", {"actuator_mass": 0.9, "hydraulics_beta": 1.1}),
+)
+
+
+def verification_path(suite_path) -> Path:
+    """Where `hydracam verify` writes, and `hydracam generate` looks for, a suite's verification."""
+    p = Path(suite_path)
+    return p.with_name(p.stem + ".verify.json")
+
+
+def corner_rows(suite: dict, rig, cam, scales, rpm: float, controller: str = PAPER_CONTROLLER,
+                log=print) -> list[dict]:
+    """F (all plug-ins, C engine, noise seed 0) on each corner rig at each scale."""
+    from sim.emulator import run_case_c
+    from sim.tracking import TrackingCase
+
+    rows = []
+    for label, cause, change in CORNERS:
+        values = {k: rig.values[k] * f for k, f in change.items()}
+        params = rig.with_values(**values) if values else rig
+        for scale in scales:
+            res = run_case_c(suite, TrackingCase(controller, float(scale), ("fb", "rc", "ff"), 0, rpm), params, cam)
+            size = res.get("size") or {}
+            status = ("fault" if res.get("fault") else "failed" if res.get("failed")
+                      else "unstable" if res["unstable"] else "ok")
+            m = res.get("metrics") or {}
+            row = {"row": label, "cause": cause, "change": change, "controller": controller, "scale": float(scale),
+                   "status": status, "reason": res.get("reason") or "",
+                   "max_um": m.get("max_um"), "rms_um": m.get("rms_um"),
+                   "size_max_um": size.get("size_max_um"), "size_rms_um": size.get("size_rms_um"),
+                   "predicted_rms_um": res.get("predicted_rms_um")}
+            rows.append(row)
+            log(f"  corner {label} ({cause}), {controller} x{scale:g}: {describe_row(row)}")
+    return rows
+
+
+def describe_row(row: dict) -> str:
+    if row["status"] == "ok":
+        return f"stable, {row['max_um']:.1f} / {row['rms_um']:.2f} um max / RMS"
+    size = "" if row.get("size_rms_um") is None else f" ({row['size_max_um']:.0f} / {row['size_rms_um']:.0f} um max / RMS)"
+    return f"{row['status']}: {row['reason']}{size}"
+
+
+def judge(summary: dict, corners: list[dict]) -> list[dict]:
+    """The criteria, each {"what", "figure", "holds"}."""
+    out = []
+    for g in summary["groups"]:
+        share = g["stable_fraction"] or 0.0
+        out.append({"what": f"{g['controller']} x{g['scale']:g} stable on {STABLE_SHARE:.0%} of {g['n']} rigs",
+                    "figure": share, "holds": share >= STABLE_SHARE})
+        if g["controller"] == PAPER_CONTROLLER and g["scale"] == 1.0:
+            meets = g["meets_paper_fraction"] or 0.0
+            out.append({"what": f"F x1 meets the paper's full-scale figures on >= {MEETS_PAPER_SHARE:.0%} of rigs",
+                        "figure": meets, "holds": meets >= MEETS_PAPER_SHARE})
+    bad = [f"{r['row']} x{r['scale']:g}" for r in corners if r["status"] != "ok"]
+    out.append({"what": f"F stable on the {len(CORNERS)} corner rigs at every scale",
+                "figure": (len(corners) - len(bad)) / max(len(corners), 1), "holds": not bad,
+                "failing": bad})
+    return out
+
+
+def verify_suite(suite_path, spec_path=None, out_dir=None, samples: int | None = None, workers: int | None = 1,
+                 scheduler: str | None = None, show_progress: bool = True, log=print) -> dict:
+    """Run the tolerance campaign and the corner rows on the suite; write and return the
+    verification document (see the module docstring)."""
+    from generator.core.errors import InputError
+
+    from .runner import prepare, run_campaign
+    from .spec import load_campaign
+    from .store import Store
+    from .summary import summarize, write_report
+
+    suite_path = Path(suite_path)
+    spec_path = Path(spec_path) if spec_path else DEFAULT_SPEC
+    c = replace(load_campaign(spec_path), suite=suite_path)
+    if samples is not None:
+        if samples < 1:
+            raise InputError(f"--samples: at least 1, got {samples}")
+        c = replace(c, samples=int(samples))
+    if PAPER_CONTROLLER not in c.controllers:
+        raise InputError(f"{spec_path}: controllers: a tolerance spec must run {PAPER_CONTROLLER} "
+                         f"(the paper's figures are F's), found {list(c.controllers)}")
+    inp = prepare(c)
+    out = Path(out_dir) if out_dir else suite_path.parent / f"verify-{inp.identity}"
+    info = run_campaign(c, out, scheduler, workers, show_progress=show_progress, log=log)
+    if info["interrupted"] or info["failed"]:
+        from generator.core.errors import NumericalError
+        raise NumericalError(f"the tolerance campaign did not complete ({info['failed']} cases given up, "
+                             f"interrupted: {info['interrupted']}); run the same command to resume")
+    store = Store(out, inp.manifest)
+    table = store.read()
+    summary = summarize(table, store.manifest)
+    report = write_report(table, summary, out)
+    log(f"corner rigs of issue 25 ({len(CORNERS)} rows x {len(c.scales)} scales, {PAPER_CONTROLLER}):")
+    corners = corner_rows(inp.suite, inp.rig, inp.cam, c.scales, c.rpm, log=log)
+    criteria = judge(summary, corners)
+    doc = {"schema": SCHEMA, "suite": str(suite_path), "suite_hash": inp.suite.get("content_hash"),
+           "spec": str(spec_path), "campaign_identity": inp.identity, "samples": c.samples, "seed": c.seed,
+           "controllers": list(c.controllers), "scales": list(c.scales), "results": str(out),
+           "report": str(report),
+           "groups": [{k: g[k] for k in ("controller", "scale", "n", "status", "stable_fraction",
+                                         "meets_paper_fraction", "paper_target_um", "worst", "percentiles_um")}
+                      for g in summary["groups"]],
+           "corners": corners, "criteria": criteria, "passed": all(x["holds"] for x in criteria)}
+    path = verification_path(suite_path)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    tmp.replace(path)
+    doc["path"] = str(path)
+    return doc
+
+
+def load_verification(path, suite: dict) -> dict:
+    """A verification file, checked to belong to this suite (InputError otherwise)."""
+    from generator.core.errors import InputError
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{p}: no verification of this suite (run `hydracam verify --suite SUITE`, "
+                         "or pass --unverified to generate firmware without one)") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{p}: cannot read the verification ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
+        raise InputError(f"{p}: not a verification file (schema {SCHEMA!r})")
+    if doc.get("suite_hash") != suite.get("content_hash"):
+        raise InputError(f"{p}: verification of suite {str(doc.get('suite_hash'))[:12]}, not of this suite "
+                         f"{str(suite.get('content_hash'))[:12]}: run `hydracam verify` again")
+    return doc
+
+
+def failed_criteria(doc: dict) -> list[str]:
+    """One phrase per criterion that does not hold, with its figure."""
+    out = []
+    for x in doc.get("criteria", []):
+        if not x["holds"]:
+            extra = f" ({', '.join(x['failing'])})" if x.get("failing") else ""
+            out.append(f"{x['what']}: {x['figure']:.0%}{extra}")
+    return out
