@@ -125,6 +125,8 @@ def load_rig(path: str | Path | None = None) -> RigParams:
         values[f"{section}_{key}"] = float(value)
     known = {(s, k) for s, k, *_ in PARAMETERS}
     for section, table in doc.items():
+        if section == "conditions":          # operating-condition coefficients: sim.conditions checks them
+            continue
         if isinstance(table, dict):
             for key in table:
                 if (section, key) not in known:

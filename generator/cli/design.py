@@ -15,7 +15,10 @@ from generator.design.suite import build_suite
 
 def register(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("design", help="robust-performance design of controllers A-F from FRF data")
-    p.add_argument("--frf", required=True, help="FRF CSV (amplitude_mm,frequency_hz,real,imag)")
+    p.add_argument("--frf", required=True, action="append",
+                   help="FRF CSV (amplitude_mm,frequency_hz,real,imag); give it once per operating condition "
+                        "(`hydracam measure --condition`) and every range covers every response at every "
+                        "condition in M(w) and W_r (the file's name labels its condition)")
     p.add_argument("--out", default="build/suite.json", help="suite JSON to write")
     p.add_argument("--plots", default=None, help="directory for PNG figures (Figs. 2-4, sensitivity)")
     p.add_argument("--seed", type=int, default=0, help="seed of the fit's multi-start")
@@ -23,8 +26,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def run(args) -> int:
-    path = Path(args.frf)
+def read_one(path: Path):
     if path.suffix.lower() != ".csv":
         raise InputError(f"{path}: expected an FRF .csv file")
     frf = read_csv(path)
@@ -35,6 +37,15 @@ def run(args) -> int:
     if missing:
         raise InputError(f"{path}: no response at {', '.join(f'{a:g}' for a in missing)} mm "
                          f"(ranges A-F need 0.5, 1, 2, 3, 4, 5 mm)")
+    return frf
+
+
+def run(args) -> int:
+    from generator.core.frf import family
+    paths = [Path(p) for p in args.frf]
+    if len({p.stem for p in paths}) != len(paths):
+        raise InputError("--frf: two files with the same name; the name labels each file's operating condition")
+    frf = family([read_one(p) for p in paths], [p.stem for p in paths])
     doc = build_suite(frf)
     doc = write_suite(doc, args.out)
     from generator.reporting.tables import table_i

@@ -32,13 +32,19 @@ def register(sub) -> None:
     p.add_argument("--amplitudes-mm", default=",".join(f"{a:g}" for a in DEFAULT_AMPLITUDES_MM))
     p.add_argument("--out", default="build/frf.csv", help="output file: .csv, or .uff for UFF 58")
     p.add_argument("--n-freq", type=int, default=SweepSettings.n_freq, help="log-spaced frequencies, >= 60")
+    p.add_argument("--condition", default="",
+                   help="operating condition the sweeps are taken at, e.g. oil_temp_c=60,mass_kg=8.1,p_supply_pa=17e6 "
+                        "(sim/conditions.py; default the rig file's reference condition)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--jobs", type=int, default=None, help="parallel workers (default: all cores)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from sim import conditions
     params = load_rig(args.rig)
+    cond = conditions.parse(args.condition)
+    params = conditions.apply(params, cond)
     amps = parse_amplitudes(args.amplitudes_mm)
     if args.n_freq < 60:
         raise InputError("--n-freq: at least 60 frequencies (1-500 Hz) are required")
@@ -51,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         write_csv(frf, out)
     print(f"wrote {out}: {len(amps)} amplitudes x {frf.freqs_hz.size} frequencies "
-          f"({frf.freqs_hz[0]:g}-{frf.freqs_hz[-1]:g} Hz), rig '{params.name}' {params.digest()}")
+          f"({frf.freqs_hz[0]:g}-{frf.freqs_hz[-1]:g} Hz), rig '{params.name}' {params.digest()}"
+          + (f", condition {conditions.label(cond)}" if cond else ""))
     mag = 20 * np.log10(np.abs(frf.response))
     for i, a in enumerate(frf.amplitudes_mm):
         bw = bandwidth_hz(frf.freqs_hz, frf.response[i])

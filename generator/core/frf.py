@@ -33,6 +33,9 @@ class FrfSet:
     response: np.ndarray
     source: str = ""
     std_err: np.ndarray | None = None    # standard error of each response point, or None
+    # a family measured at several operating conditions: one label per row (rows ordered by
+    # condition, then amplitude; an amplitude then appears once per condition), else None
+    conditions: tuple | None = None
 
     def __post_init__(self):
         a, f, h = self.amplitudes_mm, self.freqs_hz, self.response
@@ -40,6 +43,19 @@ class FrfSet:
             raise ValueError(f"response shape {h.shape} != ({a.size}, {f.size})")
         if self.std_err is not None and np.shape(self.std_err) != h.shape:
             raise ValueError(f"std_err shape {np.shape(self.std_err)} != {h.shape}")
+        if self.conditions is not None and len(self.conditions) != a.size:
+            raise ValueError(f"{len(self.conditions)} condition labels for {a.size} responses")
+
+    def condition_sets(self) -> list[tuple[str, "FrfSet"]]:
+        """(label, the responses at that condition) for each condition ([("", self)] for one)."""
+        if self.conditions is None:
+            return [("", self)]
+        out = []
+        for lab in dict.fromkeys(self.conditions):
+            idx = [i for i, c in enumerate(self.conditions) if c == lab]
+            se = None if self.std_err is None else self.std_err[idx]
+            out.append((lab, FrfSet(self.amplitudes_mm[idx], self.freqs_hz, self.response[idx], self.source, se)))
+        return out
 
     def rel_std_err(self) -> np.ndarray | None:
         """Standard error relative to |response| (None when the file has none)."""
@@ -53,9 +69,33 @@ class FrfSet:
             if hit.size == 0:
                 raise InputError(f"{self.source or 'FRF data'}: no response measured at {amp:g} mm "
                                  f"(have {', '.join(f'{x:g}' for x in self.amplitudes_mm)})")
-            idx.append(int(hit[0]))
+            idx.extend(int(i) for i in hit) if self.conditions is not None else idx.append(int(hit[0]))
+        if self.conditions is not None:
+            idx.sort()                       # by condition, then amplitude
         se = None if self.std_err is None else self.std_err[idx]
-        return FrfSet(self.amplitudes_mm[idx], self.freqs_hz, self.response[idx], self.source, se)
+        cond = None if self.conditions is None else tuple(self.conditions[i] for i in idx)
+        return FrfSet(self.amplitudes_mm[idx], self.freqs_hz, self.response[idx], self.source, se, cond)
+
+
+def family(sets, labels) -> FrfSet:
+    """One FrfSet of responses measured at several operating conditions (same frequency grid):
+    the design covers every response of a range at every condition (generator.design.suite)."""
+    sets, labels = list(sets), [str(x) for x in labels]
+    if len(sets) == 1:
+        return sets[0]
+    if len(set(labels)) != len(labels):
+        raise InputError(f"FRF family: the same condition label twice ({labels})")
+    f0 = sets[0].freqs_hz
+    for s, lab in zip(sets[1:], labels[1:]):
+        if s.freqs_hz.size != f0.size or not np.allclose(s.freqs_hz, f0, rtol=1e-6):
+            raise InputError(f"{s.source or lab}: not on the frequency grid of {sets[0].source or labels[0]} "
+                             f"({s.freqs_hz.size} vs {f0.size} points)")
+    se = None
+    if all(s.std_err is not None for s in sets):
+        se = np.vstack([s.std_err for s in sets])
+    return FrfSet(np.concatenate([s.amplitudes_mm for s in sets]), f0, np.vstack([s.response for s in sets]),
+                  " + ".join(s.source for s in sets), se,
+                  tuple(lab for s, lab in zip(sets, labels) for _ in s.amplitudes_mm))
 
 
 def write_csv(frf: FrfSet, path: str | Path) -> None:

@@ -93,8 +93,9 @@ def small_signal_response(frf: FrfSet) -> np.ndarray:
 def plant_deviations(frf: FrfSet, sub: FrfSet, p_fit: np.ndarray) -> np.ndarray:
     """P_i / P_o - 1 for every measured response of the range, plus the small-signal plant."""
     rows = sub.response
-    if frf.amplitudes_mm.size > 1:
-        rows = np.vstack([rows, small_signal_response(frf)[None, :]])
+    for _, one in frf.condition_sets():        # the small-signal plant at each operating condition
+        if one.amplitudes_mm.size > 1:
+            rows = np.vstack([rows, small_signal_response(one)[None, :]])
     return rows / p_fit - 1
 
 
@@ -116,9 +117,11 @@ def design_range(frf: FrfSet, name: str, *, seed: int = 0, timeout_s: float = 30
     sub = frf.select(amps)
     w = 2 * np.pi * frf.freqs_hz
     p_o, m_nom = nominal.nominal_response(sub.response)
-    log(f"[{name}] nominal response and M(w) over {len(amps)} amplitude(s): max M {m_nom.max():.3f}"
+    n_cond = len(frf.condition_sets())
+    log(f"[{name}] nominal response and M(w) over {len(amps)} amplitude(s)"
+        + (f" at {n_cond} operating conditions" if n_cond > 1 else "") + f": max M {m_nom.max():.3f}"
         + (" (one response: it is the nominal, so M = 0 by definition; the fit error below sets M)"
-           if len(amps) == 1 else ""))
+           if sub.amplitudes_mm.size == 1 else ""))
     bad = nominal.degenerate_frequencies(m_nom)
     if bad.size:
         log(f"[{name}] no finite minimax nominal at {', '.join(f'{f:.0f}' for f in frf.freqs_hz[bad])} Hz "
@@ -150,7 +153,10 @@ def design_range(frf: FrfSet, name: str, *, seed: int = 0, timeout_s: float = 30
                                        frf.response[i] / p_fit)
         cond11.append({"amplitude_mm": float(amp), "in_range": bool(np.any(np.isclose(amps, amp))),
                        "peak": peak, "peak_freq_hz": f_pk, "met": bool(peak < 1)})
-    bad = [c["amplitude_mm"] for c in cond11 if c["in_range"] and not c["met"]]
+        if frf.conditions is not None:
+            cond11[-1]["condition"] = frf.conditions[i]
+    bad = [f"{c['amplitude_mm']:g}" + (f" ({c['condition']})" if c.get("condition") else "")
+           for c in cond11 if c["in_range"] and not c["met"]]
     log(f"[{name}] condition (11) on measured responses: "
         + ("met for all in range" if not bad else f"NOT met at {bad} mm"))
     import control
@@ -162,8 +168,14 @@ def design_range(frf: FrfSet, name: str, *, seed: int = 0, timeout_s: float = 30
     log(f"[{name}] plug-ins: repetitive Q = {plugs.q_name} (robust stability level {1 - plugs.q_margin:.3f} < 1), "
         f"ZPETC preview {plugs.ff.preview} samples")
     elapsed = time.perf_counter() - t0
+    family = {}
+    if frf.conditions is not None:            # the family per condition: its largest deviation from P_o
+        for lab, one in frf.condition_sets():
+            m_c = nominal.uncertainty(one.select(amps).response, p_fit)
+            family[lab] = {"max_m": float(m_c.max()), "m": _list(m_c)}
     return {
         "range_amplitudes_mm": [float(a) for a in amps],
+        **({"conditions": family} if family else {}),
         "break_frequency_rad_s": lim.break_rad_s,
         "rp_peak": lim.rp_peak,
         "rp_peak_omega_rad_s": lim.rp_peak_omega,
