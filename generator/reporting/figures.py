@@ -189,6 +189,15 @@ def _grid(plt, n: int, figsize):
     return fig, axes, flat[:n]
 
 
+def complementary_sensitivity(c: dict, f_hz) -> np.ndarray:
+    """|T_o| of the suite entry's nominal discrete loop (P_o, K) at f_hz: the factor |M T_o| < 1 of
+    robust stability at a frequency where |W_r| does not bound the measured M."""
+    from generator.design.plugins import closed_loop, freq_response_z
+    pz, k = c["nominal_plant"]["discrete"], c["kfb_z"]
+    t_num, t_den = closed_loop(pz["num"], pz["den"], k["num"], k["den"])
+    return np.abs(freq_response_z(t_num, t_den, 2 * np.pi * np.asarray(f_hz, float) * DT_S))
+
+
 def fig4_uncertainty(out: Path, doc: dict) -> FigureRecord:
     """M(w) (eq. 4, about the fitted nominal) and |W_r| per range, W_r >= M checked per range."""
     from generator.design.fitting import freq_response
@@ -211,6 +220,9 @@ def fig4_uncertainty(out: Path, doc: dict) -> FigureRecord:
         else:
             verdict = f"{FAIL} |W_r| < M at {int(short.sum())} points (worst {f[np.argmax(m / wr)]:.0f} Hz)"
             ax.loglog(f[short], m[short], "x", color="black")
+            mt = float(np.max(m[short] * complementary_sensitivity(c, f[short])))
+            verdict += (f"; there max |M T_o| = {mt:.3f} "
+                        + ("< 1: robust stability holds at those points" if mt < 1 else "≥ 1: robust stability NOT shown"))
         ax.set_title(f"{name}: {verdict}", color="black" if ok else "tab:red")
         checks.append(f"Fig. 4 {name}: {verdict}")
         ax.set_xlim(f[0], f[-1])

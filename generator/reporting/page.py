@@ -52,7 +52,8 @@ def load_run(out: Path) -> dict:
     traces = out / "table3_traces.npz"
     return {"frf": read_csv(out / "frf.csv"), "suite": js("suite.json"),
             "validation": val["controllers"] if val else None, "table3": js("table3.json"),
-            "traces": np.load(traces) if traces.exists() else None, "firmware": js("firmware.json") or []}
+            "traces": np.load(traces) if traces.exists() else None, "firmware": js("firmware.json") or [],
+            "verification": js("suite.verify.json")}
 
 
 def make_figures(out: Path, run: dict, cam_profile_m=None) -> list[F.FigureRecord]:
@@ -124,6 +125,11 @@ def report_markdown(run: dict, recs: list[F.FigureRecord], meta: dict) -> str:
         for key, _, _, what, letter in T.T3_METRICS:
             md += [f"### Table III{letter}: {what} (µm)", "", T.table3_metric_md(t3, key), ""]
         md += ["### Pure repetitive baseline and the Fig. 10 ablations (full scale)", "", T.ablations_md(t3), ""]
+    fam = conditions_md(doc)
+    if fam:
+        md += ["## The design's data per operating condition", "", fam, ""]
+    if run.get("verification"):
+        md += ["## Verification against the tolerance spec", "", verification_md(run["verification"]), ""]
     md += ["## Firmware", "", "Flash = text + data, RAM = data + bss, from the size tool on what each "
            "target's Makefile builds (the linked image on the board, the controller library "
            "elsewhere). " + T.ring_note(), "", T.firmware_md(run["firmware"]), "", "## Figures", ""]
@@ -135,6 +141,44 @@ def report_markdown(run: dict, recs: list[F.FigureRecord], meta: dict) -> str:
         if r.checks:
             md += [f"- {c}" for c in r.checks] + [""]
     return "\n".join(md) + "\n"
+
+
+def conditions_md(doc: dict) -> str:
+    """Per controller designed over several operating conditions: the largest deviation M of
+    each condition's responses from the nominal model (the family the range covers), or ''."""
+    rows = [(n, c) for n, c in doc["controllers"].items() if c.get("conditions")]
+    if not rows:
+        return ""
+    labels = list(dict.fromkeys(k for _, c in rows for k in c["conditions"]))
+    head = "| controller | 1/tau (rad/s) | " + " | ".join(f"max M at {k}" for k in labels) + " |"
+    out = ["Each range covers every response at every condition in M(w) and W_r.", "", head,
+           "|" + "---|" * (len(labels) + 2)]
+    for n, c in rows:
+        cells = " | ".join(f"{c['conditions'][k]['max_m']:.3f}" if k in c["conditions"] else "-" for k in labels)
+        out.append(f"| {n} | {c['break_frequency_rad_s']:.4f} | {cells} |")
+    return "\n".join(out)
+
+
+def verification_md(v: dict) -> str:
+    """The verification's table: per controller and scale the stable share, the share meeting the
+    paper's figures, the worst rigs; then the corner rigs and the criteria."""
+    out = [f"`hydracam verify`: {v['samples']} rigs of `{v['spec']}` (seed {v['seed']}), "
+           f"{'**passed**' if v['passed'] else '**failed**'}.", "",
+           "| controller | scale | rigs | stable | meets the paper | worst rigs (error RMS, status) |", "|---|---|---|---|---|---|"]
+    for g in v["groups"]:
+        worst = "; ".join(f"case {w['case']}: {'-' if w['size_rms_um'] is None else format(w['size_rms_um'], '.0f')} um "
+                          f"{w['status']} ({', '.join(f'{k} {x:.3g}' for k, x in w['values'].items())})"
+                          for w in g.get("worst", []))
+        pct = (lambda x: "-" if x is None else f"{100 * x:.0f} %")
+        out.append(f"| {g['controller']} | {g['scale']:g} | {g['n']} | {pct(g['stable_fraction'])} | "
+                   f"{pct(g['meets_paper_fraction'])} | {worst} |")
+    out += ["", "| corner rig | scale | status | max / RMS (um) |", "|---|---|---|---|"]
+    for r in v["corners"]:
+        size = ("-" if r.get("size_rms_um") is None else f"{r['size_max_um']:.1f} / {r['size_rms_um']:.2f}")
+        out.append(f"| {r['row']} ({r['cause']}) | {r['scale']:g} | {r['status']} | {size} |")
+    out += [""] + [f"- {'holds' if x['holds'] else '**fails**'}: {x['what']} ({100 * x['figure']:.0f} %)"
+                   for x in v["criteria"]]
+    return "\n".join(out)
 
 
 def write_report(out: Path, *, rig=None, cam=None, seed: int = 0, times=None) -> dict:
