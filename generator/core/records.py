@@ -54,6 +54,13 @@ class Condition11(_Record):
     peak: float
     peak_freq_hz: float
     met: bool
+    condition: str = ""          # the operating condition of the response (a family design)
+
+
+class ConditionFamily(_Record):
+    """The responses of one operating condition in a family design: their M about the nominal."""
+    max_m: float
+    m: Floats = []
 
 
 class RcPlugin(_Record):
@@ -110,6 +117,7 @@ class Controller(_Record):
     reduction: str | None = None
     closed_loop_spectral_radius: float | None = None
     syntheses: int | None = None
+    conditions: dict[str, ConditionFamily] | None = None    # a design over several operating conditions
 
 
 class Suite(_Record):
