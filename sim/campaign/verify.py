@@ -79,10 +79,30 @@ def describe_row(row: dict) -> str:
     return f"{row['status']}: {row['reason']}{size}"
 
 
-def judge(summary: dict, corners: list[dict]) -> list[dict]:
-    """The criteria, each {"what", "figure", "holds"}."""
+def auto_choice(suite: dict, cam, rpm: float, scales) -> dict:
+    """{scale: the controller the firmware's automatic selection runs at that scale}
+    (generator.codegen.selection over every controller of the suite, from none in use)."""
+    from generator.codegen import fwmodel, selection
+    from generator.core.cam import CamReference
+
+    names = fwmodel.controller_order(suite["controllers"], "all")
+    sel = selection.build_selection(suite["controllers"], names, CamReference(cam, rpm=rpm).samples)
+    return {float(s): names[selection.select(sel, -1, float(s))[0]] for s in scales}
+
+
+def judge(summary: dict, corners: list[dict], auto: dict | None = None) -> list[dict]:
+    """The criteria, each {"what", "figure", "holds"}: F at every scale and the automatic
+    selection's controller at each scale (auto: {scale: name}; None: every group) stable on every
+    rig, F's full-scale figures, the corner rigs."""
     out = []
+    have = {(g["controller"], g["scale"]) for g in summary["groups"]}
+    for scale, name in sorted((auto or {}).items()):
+        if (name, scale) not in have:
+            out.append({"what": f"{name} (auto's choice at x{scale:g}) in the campaign", "figure": 0.0,
+                        "holds": False})
     for g in summary["groups"]:
+        if auto is not None and g["controller"] != PAPER_CONTROLLER and auto.get(g["scale"]) != g["controller"]:
+            continue                          # reported, not required: auto does not run it at this scale
         share = g["stable_fraction"] or 0.0
         out.append({"what": f"{g['controller']} x{g['scale']:g} stable on {STABLE_SHARE:.0%} of {g['n']} rigs",
                     "figure": share, "holds": share >= STABLE_SHARE})
@@ -131,7 +151,7 @@ def verify_suite(suite_path, spec_path=None, out_dir=None, samples: int | None =
     report = write_report(table, summary, out)
     log(f"corner rigs of issue 25 ({len(CORNERS)} rows x {len(c.scales)} scales, {PAPER_CONTROLLER}):")
     corners = corner_rows(inp.suite, inp.rig, inp.cam, c.scales, c.rpm, log=log)
-    criteria = judge(summary, corners)
+    criteria = judge(summary, corners, auto_choice(inp.suite, inp.cam, c.rpm, c.scales))
     doc = {"schema": SCHEMA, "suite": str(suite_path), "suite_hash": inp.suite.get("content_hash"),
            "spec": str(spec_path), "campaign_identity": inp.identity, "samples": c.samples, "seed": c.seed,
            "controllers": list(c.controllers), "scales": list(c.scales), "results": str(out),
