@@ -23,7 +23,7 @@ def _verification(path, suite_hash, holds=(True, True, True)):
     crit = [{"what": "F x1 stable on 100% of 100 rigs", "figure": 1.0 if holds[0] else 0.93, "holds": holds[0]},
             {"what": "F x1 meets the paper's full-scale figures on >= 95% of rigs",
              "figure": 0.97 if holds[1] else 0.61, "holds": holds[1]},
-            {"what": "F stable on the 6 corner rigs at every scale", "figure": 1.0 if holds[2] else 10 / 12,
+            {"what": "F stable on the 6 corner rigs inside the spec at every scale", "figure": 1.0 if holds[2] else 10 / 12,
              "holds": holds[2], "failing": [] if holds[2] else ["mass -10 % x1", "mass -10 % x0.1"]}]
     doc = {"schema": verify.SCHEMA, "suite_hash": suite_hash, "criteria": crit, "passed": all(holds)}
     verify.verification_path(path).write_text(json.dumps(doc))
@@ -50,7 +50,7 @@ def test_failed_verification_is_refused_with_the_failing_figures(suite_file, tmp
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     assert "meets the paper's full-scale figures on >= 95% of rigs: 61%" in err
-    assert "corner rigs at every scale: 83% (mass -10 % x1, mass -10 % x0.1)" in err
+    assert "corner rigs inside the spec at every scale: 83% (mass -10 % x1, mass -10 % x0.1)" in err
 
 
 def test_verification_of_another_suite_is_refused(suite_file, tmp_path, capsys):

@@ -46,15 +46,31 @@ def verification_path(suite_path) -> Path:
     return p.with_name(p.stem + ".verify.json")
 
 
+def in_spec(values: dict, dists, rig) -> bool:
+    """The corner's changed values lie inside the spec's ranges (a value the spec does not vary
+    must stay at the rig file's)."""
+    by = {d.name: d for d in dists}
+    for k, v in values.items():
+        d = by.get(k)
+        if d is None:
+            if abs(v - rig.values[k]) > 1e-12 * abs(rig.values[k]):
+                return False
+        elif not d.low * (1 - 1e-12) <= v <= d.high * (1 + 1e-12):
+            return False
+    return True
+
+
 def corner_rows(suite: dict, rig, cam, scales, rpm: float, controller: str = PAPER_CONTROLLER,
-                log=print) -> list[dict]:
-    """F (all plug-ins, C engine, noise seed 0) on each corner rig at each scale."""
+                log=print, dists=None) -> list[dict]:
+    """F (all plug-ins, C engine, noise seed 0) on each corner rig at each scale; "in_spec" says
+    whether the corner lies inside the spec's ranges (dists; None: all do)."""
     from sim.emulator import run_case_c
     from sim.tracking import TrackingCase
 
     rows = []
     for label, cause, change in CORNERS:
         values = {k: rig.values[k] * f for k, f in change.items()}
+        inside = dists is None or in_spec(values, dists, rig)
         params = rig.with_values(**values) if values else rig
         for scale in scales:
             res = run_case_c(suite, TrackingCase(controller, float(scale), ("fb", "rc", "ff"), 0, rpm), params, cam)
@@ -66,9 +82,10 @@ def corner_rows(suite: dict, rig, cam, scales, rpm: float, controller: str = PAP
                    "status": status, "reason": res.get("reason") or "",
                    "max_um": m.get("max_um"), "rms_um": m.get("rms_um"),
                    "size_max_um": size.get("size_max_um"), "size_rms_um": size.get("size_rms_um"),
-                   "predicted_rms_um": res.get("predicted_rms_um")}
+                   "predicted_rms_um": res.get("predicted_rms_um"), "in_spec": inside}
             rows.append(row)
-            log(f"  corner {label} ({cause}), {controller} x{scale:g}: {describe_row(row)}")
+            log(f"  corner {label} ({cause}), {controller} x{scale:g}: {describe_row(row)}"
+                + ("" if inside else " (outside the spec's ranges: reported, not required)"))
     return rows
 
 
@@ -110,9 +127,11 @@ def judge(summary: dict, corners: list[dict], auto: dict | None = None) -> list[
             meets = g["meets_paper_fraction"] or 0.0
             out.append({"what": f"F x1 meets the paper's full-scale figures on >= {MEETS_PAPER_SHARE:.0%} of rigs",
                         "figure": meets, "holds": meets >= MEETS_PAPER_SHARE})
-    bad = [f"{r['row']} x{r['scale']:g}" for r in corners if r["status"] != "ok"]
-    out.append({"what": f"F stable on the {len(CORNERS)} corner rigs at every scale",
-                "figure": (len(corners) - len(bad)) / max(len(corners), 1), "holds": not bad,
+    req = [r for r in corners if r.get("in_spec", True)]
+    bad = [f"{r['row']} x{r['scale']:g}" for r in req if r["status"] != "ok"]
+    n_rows = len({r["row"] for r in req})
+    out.append({"what": f"F stable on the {n_rows} corner rigs inside the spec at every scale",
+                "figure": (len(req) - len(bad)) / max(len(req), 1), "holds": not bad,
                 "failing": bad})
     return out
 
@@ -150,7 +169,7 @@ def verify_suite(suite_path, spec_path=None, out_dir=None, samples: int | None =
     summary = summarize(table, store.manifest)
     report = write_report(table, summary, out)
     log(f"corner rigs of issue 25 ({len(CORNERS)} rows x {len(c.scales)} scales, {PAPER_CONTROLLER}):")
-    corners = corner_rows(inp.suite, inp.rig, inp.cam, c.scales, c.rpm, log=log)
+    corners = corner_rows(inp.suite, inp.rig, inp.cam, c.scales, c.rpm, log=log, dists=c.dists)
     criteria = judge(summary, corners, auto_choice(inp.suite, inp.cam, c.rpm, c.scales))
     doc = {"schema": SCHEMA, "suite": str(suite_path), "suite_hash": inp.suite.get("content_hash"),
            "spec": str(spec_path), "campaign_identity": inp.identity, "samples": c.samples, "seed": c.seed,
