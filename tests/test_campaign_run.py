@@ -213,6 +213,7 @@ def test_unstable_and_faulted_rigs_are_results(default_suite):
     row = run_case_task({**base, "supervision": "reference"}, case)
     assert row["status"] == "unstable" and row["reason"].startswith("diverged at t =")
     assert row["case"] == 3 and row["rms_um"] is None and row["actuator_mass"] == 40.0
+    assert row["size_rms_um"] > 1e3 and row["predicted_rms_um"] > 0      # a failure keeps its size
     row = run_case_task({**base, "supervision": "board"}, case)
     assert row["status"] == "fault: TRACKING" and row["rms_um"] is None
     row = run_case_task({**base, "supervision": "reference"}, {**case, "controller": "G"})
