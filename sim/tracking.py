@@ -100,10 +100,13 @@ class TrackingCase:
 
 
 def case_prediction(suite: dict, case: TrackingCase, reference_cycle_m) -> tuple:
-    """(RMS m, one cycle m) of the error eq. (21) predicts for this case (sim.verdicts)."""
-    from .verdicts import predicted_error_cycle
-    e = predicted_error_cycle(suite["controllers"][case.controller], reference_cycle_m, case.plugins)
-    return float(np.sqrt(np.mean(e ** 2))), e
+    """(RMS m, one cycle m) of the error the model predicts for this case: the RMS with the
+    feedforward's share of the model error W_r (sim.verdicts.predicted_error_rms), the cycle of
+    eq. (21) alone (predicted_error_cycle)."""
+    from .verdicts import predicted_error_cycle, predicted_error_rms
+    entry = suite["controllers"][case.controller]
+    e = predicted_error_cycle(entry, reference_cycle_m, case.plugins)
+    return predicted_error_rms(entry, reference_cycle_m, case.plugins), e
 
 
 def run_case(suite: dict, case: TrackingCase, rig_params=None, cam_profile_m=None) -> dict:

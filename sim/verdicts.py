@@ -23,7 +23,10 @@ Error beyond the nominal model (full-scale honesty).  A bounded run can end with
 error on a 9.4 mm cam: the limit-cycle test above removes the repeatable part with the mean cycle,
 so an oscillation that locks to the cam's period (its frequency a harmonic of the cam's) passes it.
 The design's own model says what error to expect: eq. (21), S_nom at each harmonic of the
-reference, gives one cycle of predicted error (predicted_error_rms).  A run whose recorded error
+reference, gives one cycle of predicted error (predicted_error_cycle); predicted_error_rms adds,
+harmonic by harmonic, the share of the reference the feedforward leaves when the plant is off
+the model by the design's own bound W_r (the ZPETC inverts P_o, so it is the plug-in most exposed
+to model error; the repetitive memory learns its share away where Q is near 1).  A run whose recorded error
 RMS exceeds ERROR_FACTOR times that prediction, or ERROR_FACTOR times ERROR_FLOOR_M when the
 prediction is smaller (the sensor noise and quantisation the linear model does not carry, the
 2-4 um RMS null jitter of the paper's 1/10-scale cells), is failed, with the factor
@@ -91,10 +94,37 @@ def predicted_error_cycle(entry: dict, reference_cycle_m, plugins=("fb", "rc", "
     return np.fft.irfft(np.asarray(s) * spec, n)
 
 
-def predicted_error_rms(entry: dict, reference_cycle_m, plugins=("fb", "rc", "ff")) -> float:
-    """RMS (m) of predicted_error_cycle."""
-    e = predicted_error_cycle(entry, reference_cycle_m, plugins)
-    return float(np.sqrt(np.mean(e ** 2)))
+def predicted_error_rms(entry: dict, reference_cycle_m, plugins=("fb", "rc", "ff"), dt: float = 5e-4) -> float:
+    """RMS (m) of the error the design's model predicts for the periodic reference, with the
+    model's own stated uncertainty on the feedforward path: at each cam harmonic k,
+    |E_k| = |S_nom R_k| + |S_o| |W_r| |P_o K_ff| |F_rc| |R_k|, where S_nom is eq. (21),
+    F_rc = (1 - Q z^-N) / (1 + Q (M T_o - 1) z^-N) the repetitive factor (1 without rc) and W_r
+    the design's bound on the plant's relative error (the ZPETC inverts P_o, so a plant off by
+    W_r leaves W_r |P_o K_ff| of the reference through S_o).  Without ff this is eq. (21) alone."""
+    from generator.design import plugins as plug
+    from generator.design.fitting import freq_response
+    from generator.reference.controllers import plugin_designs
+
+    r = np.asarray(reference_cycle_m, float)
+    n = r.size
+    use_rc, use_ff = "rc" in plugins, "ff" in plugins
+    rc, ff = plugin_designs(entry, n) if (use_rc or use_ff) else (None, None)
+    des = plug.PluginDesign(rc, "", 0.0, ff, 0.0)
+    pz, k = entry["nominal_plant"]["discrete"], entry["kfb_z"]
+    spec = np.fft.rfft(r)
+    omega = 2 * np.pi * np.arange(spec.size) / n
+    omega[0] = 1e-9
+    mag = np.abs(plug.s_nom_response(des, pz["num"], pz["den"], k["num"], k["den"], omega, use_rc, use_ff))
+    if use_ff and entry.get("wr"):
+        s_o = plug.s_nom_response(des, pz["num"], pz["den"], k["num"], k["den"], omega, False, False)
+        f_rc = (plug.s_nom_response(des, pz["num"], pz["den"], k["num"], k["den"], omega, True, False) / s_o
+                if use_rc else 1.0)
+        wr = np.abs(freq_response(entry["wr"]["num"], entry["wr"]["den"], omega / dt))
+        mag = mag + np.abs(s_o) * wr * np.abs(ff.tracking_response(omega)) * np.abs(f_rc)
+    a = mag * np.abs(spec)
+    a[0] = 0.0                                  # the mean is not tracking error of the cycle
+    power = 2 * np.sum(a[1:] ** 2) - (a[-1] ** 2 if n % 2 == 0 else 0.0)
+    return float(np.sqrt(power) / n)
 
 
 def excess_error(error_m, n_per_cycle: int, dt: float, predicted_rms_m: float,

@@ -28,6 +28,9 @@ from generator.core.errors import InputError
 from sim.rigparams import PARAMETERS, load_rig
 
 SCHEMA = "hydracam-campaign/1"
+# the verdict rules a row was judged by (sim.verdicts: the excess-error verdict and its
+# prediction): part of the identity, so rows judged by other rules are never mixed on a resume
+VERDICTS = "excess-error-5x-wr-ff/1"
 DISTS = ("uniform", "normal")
 KINDS = ("relative", "absolute")
 # rig entries that are not tolerances of a physical rig: the solver's settings, and the encoder
@@ -90,7 +93,7 @@ class Campaign:
                "controllers": self.controllers, "scales": self.scales, "plugins": self.plugins,
                "seed": self.seed, "rpm": self.rpm,
                "settle_cycles": self.settle_cycles, "supervision": self.supervision,
-               "dists": [d.to_json() for d in self.dists]}
+               "dists": [d.to_json() for d in self.dists], "verdicts": VERDICTS}
         return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
