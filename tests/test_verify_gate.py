@@ -76,3 +76,23 @@ def test_unverified_tree_says_so_at_the_top_of_its_readme(suite_file, tmp_path, 
     first = next(i for i, ln in enumerate(lines) if not ln.startswith(("<!--", " * ")))
     assert lines[first].startswith("**UNVERIFIED**") and "stable on 100% of 100 rigs: 93%" in lines[first]
     assert lines[first + 2].startswith("# Generated cam controller")
+
+
+def test_corner_rigs_required_are_those_inside_the_spec():
+    from sim.campaign.spec import load_campaign
+    from sim.rigparams import load_rig
+    from pathlib import Path
+
+    rig = load_rig()
+    ex = Path(__file__).resolve().parents[1] / "examples"
+
+    def inside(name):
+        c = load_campaign(ex / name)
+        return [verify.in_spec({k: rig.values[k] * f for k, f in ch.items()}, c.dists, rig) for _, _, ch in verify.CORNERS]
+    assert inside("campaign-drift.toml") == [True] * 6                 # issue 25's rows lie inside its spec
+    assert inside("campaign-band.toml") == [True] + [False] * 5        # the 40 C band: the nominal rig only
+    assert inside("campaign-band-cold-light.toml") == [False] * 6      # 20-30 C, light tool: none
+    summary = {"groups": []}
+    rows = [{"row": "x", "scale": 1.0, "status": "unstable", "in_spec": False}]
+    crit = verify.judge(summary, rows, auto={})
+    assert crit[-1]["holds"] and crit[-1]["figure"] == 1.0 and "0 corner rigs" in crit[-1]["what"]

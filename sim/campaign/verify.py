@@ -47,15 +47,15 @@ def verification_path(suite_path) -> Path:
 
 
 def in_spec(values: dict, dists, rig) -> bool:
-    """The corner's changed values lie inside the spec's ranges (a value the spec does not vary
-    must stay at the rig file's)."""
+    """The corner rig (the rig file's values with `values` changed) lies inside the spec: every
+    varied parameter within its range, every other one at the rig file's value."""
     by = {d.name: d for d in dists}
     for k, v in values.items():
-        d = by.get(k)
-        if d is None:
-            if abs(v - rig.values[k]) > 1e-12 * abs(rig.values[k]):
-                return False
-        elif not d.low * (1 - 1e-12) <= v <= d.high * (1 + 1e-12):
+        if k not in by and abs(v - rig.values[k]) > 1e-12 * abs(rig.values[k]):
+            return False
+    for name, d in by.items():
+        v = values.get(name, rig.values[name])
+        if not d.low * (1 - 1e-12) <= v <= d.high * (1 + 1e-12):
             return False
     return True
 
@@ -131,7 +131,7 @@ def judge(summary: dict, corners: list[dict], auto: dict | None = None) -> list[
     bad = [f"{r['row']} x{r['scale']:g}" for r in req if r["status"] != "ok"]
     n_rows = len({r["row"] for r in req})
     out.append({"what": f"F stable on the {n_rows} corner rigs inside the spec at every scale",
-                "figure": (len(req) - len(bad)) / max(len(req), 1), "holds": not bad,
+                "figure": (len(req) - len(bad)) / len(req) if req else 1.0, "holds": not bad,
                 "failing": bad})
     return out
 
