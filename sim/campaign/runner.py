@@ -232,10 +232,14 @@ def run_campaign(c: Campaign, out_dir: str | Path, scheduler: str | None = None,
         for s, h in previous.items():
             signal.signal(s, h)
         logging.getLogger("distributed").setLevel(logging.CRITICAL)
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        try:
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+        except (TimeoutError, OSError) as exc:   # a loaded machine: the workers are slow to exit
+            log(f"campaign {c.name}: the cluster did not close in time ({type(exc).__name__}); "
+                "every result that arrived is stored")
     info["wall_s"] = time.perf_counter() - t_start
     if info["ran"] and info["run_s"] > 0:
         info["cases_per_s"] = info["ran"] / info["run_s"]
