@@ -26,6 +26,7 @@ STAGES = (
     "generator.cli.campaign:register",
     "generator.cli.verify:register",
     "generator.cli.pil:register",
+    "generator.cli.docs:register",
 )
 
 
