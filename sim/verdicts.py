@@ -139,10 +139,10 @@ def excess_error(error_m, n_per_cycle: int, dt: float, predicted_rms_m: float,
     if not rms > ERROR_FACTOR * base:
         return ""
     text = (f"{FAILED}: error {rms * 1e6:.0f} um RMS, {rms / base:.0f}x the "
-            + (f"{predicted_rms_m * 1e6:.2g} um the nominal model predicts for the cam (eq. 21)"
-               if predicted_rms_m >= ERROR_FLOOR_M else
+            + (f"{predicted_rms_m * 1e6:.2g} um the nominal model predicts for the cam (eq. 21, W_r on the "
+               "feedforward)" if predicted_rms_m >= ERROR_FLOOR_M else
                f"{ERROR_FLOOR_M * 1e6:.0f} um noise floor (the nominal model predicts "
-               f"{predicted_rms_m * 1e6:.2g} um, eq. 21)")
+               f"{predicted_rms_m * 1e6:.2g} um, eq. 21 with W_r on the feedforward)")
             + f"; failed above {ERROR_FACTOR:g}x")
     n = int(n_per_cycle)
     k = e.size // n
