@@ -66,7 +66,18 @@ PARAMETERS: tuple[tuple[str, str, str, float, float], ...] = (
     ("encoder", "resolution", "m", 1e-9, 1e-3),
     ("integrator", "dt", "s", 1e-5, 0.01),
     ("integrator", "substeps", "1", 1, 1000),
+    ("integrator", "scheme", "1", 1, 2),
 )
+
+# Entries added to the schema after files were written against it: a file without one gets the
+# value that reproduces what the model did before the entry existed (so an old file gives the
+# numbers it gave then).  (section, key) -> (value, what the default means).
+ADDED_DEFAULTS: dict[tuple[str, str], tuple[float, str]] = {
+    ("hydraulics", "air_fraction"): (0.0, "no free air (the model before entrained air was added)"),
+    ("hydraulics", "air_polytropic"): (1.0, "isothermal; unused without free air"),
+    ("integrator", "scheme"): (1, "RK4 with the inputs held over each of `substeps` sub-steps (the "
+                                  "integrator before scheme 2)"),
+}
 
 
 @dataclass(frozen=True)
@@ -76,6 +87,8 @@ class RigParams:
     path: Path
     name: str
     values: dict[str, float]
+    defaulted: tuple[str, ...] = ()
+    """Entries the file lacks that got their ADDED_DEFAULTS value (``section.key``)."""
 
     @property
     def dt(self) -> float:
@@ -91,7 +104,7 @@ class RigParams:
         unknown = set(changes) - set(self.values)
         if unknown:
             raise KeyError(f"unknown rig parameters: {sorted(unknown)}")
-        return RigParams(self.path, self.name + "*", {**self.values, **changes})
+        return RigParams(self.path, self.name + "*", {**self.values, **changes}, self.defaulted)
 
 
 def load_rig(path: str | Path | None = None) -> RigParams:
@@ -108,9 +121,14 @@ def load_rig(path: str | Path | None = None) -> RigParams:
     if doc.get("schema") != SCHEMA:
         raise InputError(f"{path}: schema must be \"{SCHEMA}\", found {doc.get('schema')!r}")
     values: dict[str, float] = {}
+    defaulted: list[str] = []
     for section, key, unit, lo, hi in PARAMETERS:
         place = f"{path}: [{section}] {key}"
         entry = doc.get(section, {}).get(key) if isinstance(doc.get(section), dict) else None
+        if entry is None and (section, key) in ADDED_DEFAULTS:
+            values[f"{section}_{key}"] = ADDED_DEFAULTS[section, key][0]
+            defaulted.append(f"{section}.{key}")
+            continue
         if not isinstance(entry, dict) or "value" not in entry:
             raise InputError(f"{place}: missing; expected {{ value = ..., unit = \"{unit}\", source = \"...\" }}")
         if entry.get("unit") != unit:
@@ -133,4 +151,7 @@ def load_rig(path: str | Path | None = None) -> RigParams:
         raise InputError(f"{path}: [actuator] f_static must be >= f_coulomb")
     if values["integrator_substeps"] != int(values["integrator_substeps"]):
         raise InputError(f"{path}: [integrator] substeps must be a whole number")
-    return RigParams(path=path, name=str(doc.get("name", path.stem)), values=values)
+    if values["integrator_scheme"] not in (1.0, 2.0):
+        raise InputError(f"{path}: [integrator] scheme must be 1 (held inputs) or 2 (continuous inputs)")
+    return RigParams(path=path, name=str(doc.get("name", path.stem)), values=values,
+                     defaulted=tuple(defaulted))

@@ -14,8 +14,11 @@
  *   piston        m v' = A (P1 - P2) - B v - F_stribeck(v) + F_stop(x, v)
  *   LVDT          eq. (1) of the paper on x_p, plus electrical noise n_v
  *   encoder       laser encoder, x_p quantised to its resolution
- * Integration: classical RK4, integrator_substeps steps per control period;
- * the noise and the set-point are held over each sub-step.
+ * Integration, classical RK4 either way: integrator_scheme 2 (the default rig) with the
+ *   inputs continuous inside a control period (the analyzer's sine and the pump ripple at each
+ *   stage's time, the LVDT noise interpolated between per-period samples) and more sub-steps
+ *   where a stiffness bound asks for them; integrator_scheme 1 (rig files written before
+ *   scheme 2): integrator_substeps steps per period, noise and set-point held per sub-step.
  */
 #include "rig.h"
 
@@ -47,10 +50,20 @@ static double clamp(double x, double lo, double hi)
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
-/* tanh, skipping the call where it equals +-1 to double precision (|x| > 19.1) */
+/* tanh from one exp: (1 - e) / (1 + e), e = exp(-2 |x|), exactly +-1 beyond |x| = 19.5 (where
+ * tanh is 1 to double precision); for |x| < 2^-10 the odd Taylor series to x^7 (its error below
+ * 2e-22 relative there), so small arguments keep full relative precision.  About half the cost
+ * of libm's tanh, deterministic on a given libm. */
 static double tanh_sat(double x)
 {
-    return x > 19.5 ? 1.0 : (x < -19.5 ? -1.0 : tanh(x));
+    double ax = fabs(x);
+    if (ax > 19.5) return x > 0.0 ? 1.0 : -1.0;
+    if (ax < 0.0009765625) {
+        double x2 = x * x;
+        return x * (1.0 - x2 * (1.0 / 3.0 - x2 * (2.0 / 15.0 - x2 * (17.0 / 315.0))));
+    }
+    double e = exp(-2.0 * ax), t = (1.0 - e) / (1.0 + e);
+    return x > 0.0 ? t : -t;
 }
 
 /* Turbulent orifice law sqrt(2 dp / rho) sgn(dp), made laminar for
@@ -166,7 +179,7 @@ int hc_rig_check(const hc_rig_params *p)
     for (size_t k = 0; k < n; k++)
         if (!isfinite(f[k])) return -(int)k - 1;
     if (p->integrator_dt <= 0.0 || p->integrator_substeps < 1.0
-        || p->integrator_substeps > HC_MAX_SUBSTEPS) return -1000;
+        || p->integrator_substeps > HC_MAX_SUBSTEPS || (p->integrator_scheme != 1.0 && p->integrator_scheme != 2.0)) return -1000;
     if (p->actuator_mass <= 0.0 || p->actuator_area <= 0.0 || p->hydraulics_beta <= 0.0) return -1001;
     if (p->hydraulics_air_fraction < 0.0 || p->hydraulics_air_fraction >= 1.0
         || p->hydraulics_air_polytropic < 1.0) return -1004;
@@ -205,8 +218,42 @@ static void count_saturation(hc_rig *r)
     if (fabs(r->x[HC_X_S]) >= l->spool_frac * p->valve_x_spool_max) r->sat.spool++;
 }
 
-/* Advance one control period; v_sub holds the set-point of each sub-step. */
-static void advance(hc_rig *r, const double *v_sub)
+/* What drives the set-point over a control period: held (the DAC's zero-order hold) or the
+ * analyzer's continuous sine A sin(w (t - t0)). */
+typedef struct {
+    int sine;
+    double v, amp, w, t0;
+} hc_drive;
+
+static double drive_at(const hc_drive *d, double t)
+{
+    return d->sine ? d->amp * sin(d->w * (t - d->t0)) : d->v;
+}
+
+/* Pump ripple on the supply at time t. */
+static double supply_at(const hc_rig *r, double t)
+{
+    const hc_rig_params *p = &r->p;
+    double ps = r->supply_scale * p->hydraulics_p_supply;
+    if (p->hydraulics_ripple_rel == 0.0) return ps;
+    return ps * (1.0 + p->hydraulics_ripple_rel
+                       * sin(6.283185307179586 * p->hydraulics_ripple_freq * t + r->ripple_phase));
+}
+
+static void clamp_state(hc_rig *r)
+{
+    const hc_rig_params *p = &r->p;
+    r->x[HC_X_S] = clamp(r->x[HC_X_S], -p->valve_x_spool_max, p->valve_x_spool_max);
+    if (r->x[HC_X_P1] < p->hydraulics_p_min) r->x[HC_X_P1] = p->hydraulics_p_min;
+    if (r->x[HC_X_P2] < p->hydraulics_p_min) r->x[HC_X_P2] = p->hydraulics_p_min;
+    if (fabs(r->x[HC_X_P]) > p->actuator_half_stroke) r->stop_hits++;
+}
+
+/* The first integrator (integrator_scheme 1): classical RK4, integrator_substeps equal steps,
+ * the set-point taken at each sub-step's midpoint and the LVDT noise (Ornstein-Uhlenbeck,
+ * exact discretisation) drawn per sub-step, both held over the sub-step.  Kept bit for bit so
+ * that a rig file written before the adaptive integrator gives the numbers it gave then. */
+static void advance_rk4(hc_rig *r, const hc_drive *d)
 {
     const hc_rig_params *p = &r->p;
     int nsub = (int)p->integrator_substeps;
@@ -214,10 +261,10 @@ static void advance(hc_rig *r, const double *v_sub)
     double wn = 6.283185307179586 * p->lvdt_noise_bandwidth;
     double an = exp(-wn * h), bn = p->lvdt_noise_rms * sqrt(1.0 - an * an);
     double k1[HC_NX], k2[HC_NX], k3[HC_NX], k4[HC_NX], xt[HC_NX];
+    double tp = r->t;
     hc_inputs u;
     for (int s = 0; s < nsub; s++) {
-        u.v3m = v_sub[s];
-        /* Ornstein-Uhlenbeck LVDT noise, exact discretisation */
+        u.v3m = d->sine ? d->amp * sin(d->w * (tp + (s + 0.5) * h - d->t0)) : d->v;
         r->noise_v = an * r->noise_v + bn * rng_gauss(&r->rng);
         u.noise_v = r->noise_v;
         double tm = r->t + 0.5 * h;
@@ -233,12 +280,123 @@ static void advance(hc_rig *r, const double *v_sub)
         rhs(p, &u, xt, k4);
         for (int k = 0; k < HC_NX; k++)
             r->x[k] += h / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]);
-        r->x[HC_X_S] = clamp(r->x[HC_X_S], -p->valve_x_spool_max, p->valve_x_spool_max);
-        if (r->x[HC_X_P1] < p->hydraulics_p_min) r->x[HC_X_P1] = p->hydraulics_p_min;
-        if (r->x[HC_X_P2] < p->hydraulics_p_min) r->x[HC_X_P2] = p->hydraulics_p_min;
-        if (fabs(r->x[HC_X_P]) > p->actuator_half_stroke) r->stop_hits++;
+        clamp_state(r);
         r->t += h;
     }
+    r->steps += (uint64_t)nsub;
+}
+
+/* Inputs at time t0 + tau of the period [t0, t0 + dt]: the LVDT noise interpolated linearly
+ * between its values at the period's ends (an Ornstein-Uhlenbeck sample per period), so every
+ * input is continuous inside a period and the integrator keeps its order. */
+static void inputs_at(const hc_rig *r, const hc_drive *d, double t0, double tau, double n0, double n1,
+                      hc_inputs *u)
+{
+    u->v3m = drive_at(d, t0 + tau);
+    u->noise_v = n0 + (n1 - n0) * (tau / r->p.integrator_dt);
+    u->p_supply = supply_at(r, t0 + tau);
+}
+
+/* Largest |eigenvalue| of the model's Jacobian near the state x over the next period, bounded
+ * block by block (rad/s): the linear fast modes (coil, armature, LVDT filter), each chamber's
+ * orifice-and-compliance pole d(dP/dt)/dP at the smallest pressure drop the period can reach,
+ * the smoothed friction's and the end stop's slopes over the mass. */
+static double stiffness(const hc_rig *r, double p_supply)
+{
+    const hc_rig_params *p = &r->p;
+    const double *x = r->x;
+    double wa = 6.283185307179586 * p->valve_f_armature;
+    double rho = 1.0 / p->amplifier_tau_coil;
+    if (wa > rho) rho = wa;
+    /* LVDT filter: Cauchy-type bound on its poles' magnitude */
+    double wl = fmax(p->lvdt_a2, fmax(p->lvdt_a1 / p->lvdt_a2, p->lvdt_a0 / p->lvdt_a1));
+    if (wl > rho) rho = wl;
+    double cdw = p->valve_c_d * p->valve_w_area, k_or = sqrt(2.0 / p->hydraulics_rho);
+    double dpl2 = p->valve_dp_laminar * p->valve_dp_laminar;
+    double open = p->valve_x_leak + fabs(x[HC_X_S]);
+    double a = p->actuator_area, dt = p->integrator_dt;
+    for (int c = 0; c < 2; c++) {
+        double pc = x[c == 0 ? HC_X_P1 : HC_X_P2];
+        double vol = p->hydraulics_v_dead + a * (p->actuator_half_stroke + (c == 0 ? x[HC_X_P] : -x[HC_X_P]));
+        if (vol < 0.5 * p->hydraulics_v_dead) vol = 0.5 * p->hydraulics_v_dead;
+        double pcb = pc > p->hydraulics_p_min ? pc : p->hydraulics_p_min;
+        double beta = chamber_beta(p, pcb);
+        /* the pressure may move by this much in a period: take the orifice slope
+         * (dp^2/2 + dp_l^2) / (dp^2 + dp_l^2)^(5/4), largest at dp = 0, at the nearest drop */
+        double reach = fabs(beta / vol * (open * cdw * k_or * sqrt(fabs(p_supply - p->hydraulics_p_tank))
+                                          + a * fabs(x[HC_X_V]))) * dt;
+        double slope = 0.0;
+        for (int side = 0; side < 2; side++) {
+            double dp = fabs(side == 0 ? p_supply - pc : pc - p->hydraulics_p_tank) - reach;
+            if (dp < 0.0) dp = 0.0;
+            double q = dp * dp + dpl2;
+            slope += (0.5 * dp * dp + dpl2) / (q * sqrt(sqrt(q)));
+        }
+        double lam = beta / vol * (cdw * k_or * open * slope + p->hydraulics_c_leak);
+        if (lam > rho) rho = lam;
+    }
+    double m = p->actuator_mass;
+    double lam_f = (p->actuator_f_static / p->actuator_v_smooth + p->actuator_b_viscous) / m;
+    if (lam_f > rho) rho = lam_f;
+    if (fabs(x[HC_X_P]) + fabs(x[HC_X_V]) * dt > p->actuator_half_stroke) {
+        double ws = sqrt(p->actuator_k_stop / m) + p->actuator_c_stop / m;
+        if (ws > rho) rho = ws;
+    }
+    return rho;
+}
+
+#define HC_RK4_STABLE 2.5   /* h |lambda| kept below this (RK4's real-axis limit is 2.785) */
+
+/* Continuous-input RK4 (integrator_scheme 2, the default rig's integrator): the set-point
+ * (the analyzer's sine, or the DAC's held value) and the pump ripple taken at each stage's own
+ * time, the LVDT noise drawn once per control period (Ornstein-Uhlenbeck, exact at dt) and
+ * interpolated linearly inside it, so that every input is smooth inside a period and RK4 keeps
+ * its fourth order; the step count per period is integrator_substeps, raised where the
+ * stiffness bound above says h |lambda| would exceed HC_RK4_STABLE. */
+static void advance_rk4c(hc_rig *r, const hc_drive *d)
+{
+    const hc_rig_params *p = &r->p;
+    double dt = p->integrator_dt;
+    double wn = 6.283185307179586 * p->lvdt_noise_bandwidth;
+    double an = exp(-wn * dt), bn = p->lvdt_noise_rms * sqrt(1.0 - an * an);
+    double n0 = r->noise_v, n1 = an * n0 + bn * rng_gauss(&r->rng);
+    double ps_max = r->supply_scale * p->hydraulics_p_supply * (1.0 + p->hydraulics_ripple_rel);
+    double need = ceil(dt * stiffness(r, ps_max) / HC_RK4_STABLE);
+    int nsub = (int)p->integrator_substeps;
+    if (need > nsub) nsub = need > HC_MAX_SUBSTEPS ? HC_MAX_SUBSTEPS : (int)need;
+    double h = dt / nsub, t0 = r->t;
+    double k1[HC_NX], k2[HC_NX], k3[HC_NX], k4[HC_NX], xt[HC_NX];
+    hc_inputs u0, um, u1;
+    inputs_at(r, d, t0, 0.0, n0, n1, &u0);
+    for (int s = 0; s < nsub; s++) {
+        double tau = s * h;
+        inputs_at(r, d, t0, tau + 0.5 * h, n0, n1, &um);
+        inputs_at(r, d, t0, s + 1 == nsub ? dt : tau + h, n0, n1, &u1);
+        rhs(p, &u0, r->x, k1);
+        for (int k = 0; k < HC_NX; k++) xt[k] = r->x[k] + 0.5 * h * k1[k];
+        rhs(p, &um, xt, k2);
+        for (int k = 0; k < HC_NX; k++) xt[k] = r->x[k] + 0.5 * h * k2[k];
+        rhs(p, &um, xt, k3);
+        for (int k = 0; k < HC_NX; k++) xt[k] = r->x[k] + h * k3[k];
+        rhs(p, &u1, xt, k4);
+        for (int k = 0; k < HC_NX; k++)
+            r->x[k] += h / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]);
+        clamp_state(r);
+        u0 = u1;
+    }
+    r->steps += (uint64_t)nsub;
+    if (nsub > (int)p->integrator_substeps) r->stiff_periods++;
+    r->t = t0 + dt;
+    r->noise_v = n1;
+}
+
+/* Advance one control period with the set-point given by d. */
+static void advance(hc_rig *r, const hc_drive *d)
+{
+    if (r->p.integrator_scheme == 2.0)
+        advance_rk4c(r, d);
+    else
+        advance_rk4(r, d);
     count_saturation(r);
 }
 
@@ -259,27 +417,21 @@ static void fill_out(const hc_rig *r, hc_rig_out *out)
 
 void hc_rig_step(hc_rig *r, double v3m, hc_rig_out *out)
 {
-    double v_sub[HC_MAX_SUBSTEPS];
-    int nsub = (int)r->p.integrator_substeps;
-    for (int s = 0; s < nsub; s++) v_sub[s] = v3m;
-    advance(r, v_sub);
+    hc_drive d = {0, v3m, 0.0, 0.0, 0.0};
+    advance(r, &d);
     if (out) fill_out(r, out);
 }
 
 void hc_rig_run_sine(hc_rig *r, double amplitude_m, double freq_hz, double t0, int64_t n,
                      double *lvdt_m, double *setpoint_m)
 {
-    double v_sub[HC_MAX_SUBSTEPS];
-    int nsub = (int)r->p.integrator_substeps;
-    double h = r->p.integrator_dt / nsub, w = 6.283185307179586 * freq_hz;
+    hc_drive d = {1, 0.0, amplitude_m, 6.283185307179586 * freq_hz, t0};
     hc_rig_out o;
     for (int64_t k = 0; k < n; k++) {
-        for (int s = 0; s < nsub; s++)
-            v_sub[s] = amplitude_m * sin(w * (r->t + (s + 0.5) * h - t0));
-        advance(r, v_sub);
+        advance(r, &d);
         fill_out(r, &o);
         if (lvdt_m) lvdt_m[k] = o.lvdt_m;
-        if (setpoint_m) setpoint_m[k] = amplitude_m * sin(w * (r->t - t0));
+        if (setpoint_m) setpoint_m[k] = amplitude_m * sin(d.w * (r->t - t0));
     }
 }
 

@@ -65,7 +65,9 @@ typedef struct {
     double actuator_c_stop;        /* N s/m end stop damping                  */
     double encoder_resolution;     /* m     laser encoder count               */
     double integrator_dt;          /* s     control period                    */
-    double integrator_substeps;    /* 1     RK4 steps per control period      */
+    double integrator_substeps;    /* 1     RK4 steps per control period (scheme 2: at least) */
+    double integrator_scheme;      /* 1     1: RK4, inputs held per sub-step (the first one);
+                                    *       2: RK4, inputs continuous, stiffness-aware steps */
 } hc_rig_params;
 
 enum {
@@ -105,6 +107,8 @@ typedef struct {
     double ripple_phase;    /* rad, pump ripple phase (seeded)                */
     double supply_scale;    /* 1, fault injection: supply pressure factor     */
     uint32_t stop_hits;     /* sub-steps spent inside an end stop             */
+    uint64_t steps;         /* integrator steps since init                    */
+    uint64_t stiff_periods; /* scheme 2: periods the stiffness bound added steps to */
     hc_sat_limits sat_limits; /* what counts as saturated (set by hc_rig_init) */
     hc_sat_counts sat;      /* saturation counters since init                 */
 } hc_rig;
