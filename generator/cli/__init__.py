@@ -25,6 +25,7 @@ STAGES = (
     "generator.cli.bench:register",
     "generator.cli.campaign:register",
     "generator.cli.pil:register",
+    "generator.cli.calibrate:register",
 )
 
 

@@ -40,6 +40,46 @@ def bench_rig(sim_seconds: float, runs: int) -> dict:
     return {"name": "rig model", "unit": "simulated s / wall s", **_stats(speeds)}
 
 
+def bench_rig_speedup(sim_seconds: float, runs: int) -> list[dict]:
+    """The same call on the default rig with schema 1's integrator (RK4, 10 sub-steps, inputs
+    held per sub-step: what a rig file without [integrator] scheme runs) and with the default
+    rig's own (scheme 2), timed alternately so their ratio compares like with like (issue 28)."""
+    from sim.rig import Rig
+    from sim.rigparams import load_rig
+
+    new = Rig(seed=0)
+    old = Rig(load_rig().with_values(integrator_scheme=1.0, integrator_substeps=10.0), seed=0)
+    n = int(sim_seconds / new.dt)
+    u = 1e-3 * np.sin(2 * np.pi * 10.0 * new.dt * np.arange(n))
+    s_old, ratio = [], []
+    for _ in range(runs):
+        t = []
+        for rig in (old, new):
+            rig.reset(0)
+            t0 = time.perf_counter()
+            rig.run(u)
+            t.append(time.perf_counter() - t0)
+        s_old.append(sim_seconds / t[0])
+        ratio.append(t[0] / t[1])
+    return [{"name": "rig model: scheme 1 (RK4, 10 held sub-steps)", "unit": "simulated s / wall s", **_stats(s_old)},
+            {"name": "rig model: speed-up over scheme 1", "unit": "x", **_stats(ratio)}]
+
+
+def bench_calibration(frf_path: Path, quick: bool) -> dict:
+    """One `hydracam calibrate --free auto` of the six-amplitude bench file on 2 workers."""
+    name = "calibrate: six-amplitude file, --free auto"
+    if quick:
+        return {"name": name, "unit": "s (2 workers)", "skipped": "--quick: run `hydracam bench` for it"}
+    from generator.core.frf import read_csv
+    from sim.calibrate import FREE_AUTO, calibrate
+    from sim.rigparams import load_rig
+    frf = read_csv(frf_path)
+    t0 = time.perf_counter()
+    cal = calibrate(frf, load_rig(), FREE_AUTO, n_starts=2, seed=0, workers=2)
+    return {"name": name, "unit": "s (2 workers)", "evaluations": sum(r["nfev"] for r in cal.runs),
+            "free": len(FREE_AUTO), "frequencies": int(frf.freqs_hz.size), **_stats([time.perf_counter() - t0])}
+
+
 def _suite_for_bench(work: Path, quick: bool) -> tuple[Path, dict]:
     """Measure and design a suite on the default rig (timed: the design-pipeline rows)."""
     from generator.core.frf import write_csv
@@ -254,7 +294,9 @@ def run_bench(quick: bool = False, work: Path | None = None) -> dict:
     runs = 3 if quick else 7
     work = Path(work or "build/bench")
     rows = [bench_rig(2.0 if quick else 10.0, runs)]
+    rows += bench_rig_speedup(2.0 if quick else 10.0, runs)
     suite_path, times = _suite_for_bench(work, quick)
+    rows.append(bench_calibration(work / "frf.csv", quick))
     rows += bench_closed_loop(suite_path, runs, quick)
     model = firmware_model(suite_path)
     rows += bench_firmware(model, work)
