@@ -68,3 +68,48 @@ def test_identifiable_parameters_within_10_percent(name):
         est = cb * math.log(cal.estimate[a]) - ca * math.log(cal.estimate[b])
         tru = cb * math.log(truth.values[a]) - ca * math.log(truth.values[b])
         assert abs(est - tru) < 0.10 * math.hypot(ca, cb), (k, g)
+
+
+STEP_MM = (0.1, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)      # Table II's steps (and its 0.1 mm base)
+
+
+def _closed_loop(suite, suite_file, rig_path) -> dict:
+    """Table II's verdict per controller and step, and the full-scale Table III cells of A and F."""
+    from sim.table3 import run_table3_cases, table3_cases
+    from sim.validate import step_response
+    rig = load_rig(rig_path)
+    steps = {(n, a): step_response(rig, suite["controllers"][n]["kfb_sos"], a, seed=2).unstable
+             for n in "ABCDEF" for a in STEP_MM}
+    cases = [c for c in table3_cases(["A", "F"], (1.0,), 2) if c.plugins == ("fb", "rc", "ff")]
+    rows = run_table3_cases(str(suite_file), cases, str(rig_path), None, "python", 2, show_progress=False)
+    cells = {r["case"]["controller"]: r for r in rows}
+    return {"steps": steps, "cells": cells}
+
+
+@pytest.mark.acceptance
+@pytest.mark.parametrize("name", ["heavy_warm.toml", "close_mounted.toml", "small_valve.toml"])
+def test_twin_closed_loop_verdicts_agree(name, default_suite, default_suite_file, tmp_path):
+    """What the twin was never fitted on: Table II stable/unstable for every controller and step,
+    and the full-scale A/F and F RMS within 15 % (the default rig's suite as the probe, seed 2)."""
+    from sim.calibrate import rig_toml, write_atomic
+    rt = roundtrip(name)
+    twin_path = tmp_path / "twin.toml"
+    write_atomic(twin_path, rig_toml(rt["cal"], "frf.csv", "sha256 test", "test"))
+    truth = _closed_loop(default_suite, default_suite_file, RIGS / name)
+    twin = _closed_loop(default_suite, default_suite_file, twin_path)
+    differ = [k for k in truth["steps"] if truth["steps"][k] != twin["steps"][k]]
+    unstable = sorted(k for k, v in truth["steps"].items() if v)
+    ct, cw = truth["cells"], twin["cells"]
+    assert not ct["F"]["unstable"] and not cw["F"]["unstable"]
+    f_t, f_w = ct["F"]["metrics"]["rms_um"], cw["F"]["metrics"]["rms_um"]
+    a_stable = not ct["A"]["unstable"], not cw["A"]["unstable"]
+    print(f"{name}: Table II verdicts differ at {differ} (truth unstable at {unstable}); "
+          f"F RMS {f_t:.2f} / {f_w:.2f} um; A stable {a_stable}")
+    assert differ == []
+    assert abs(f_w / f_t - 1) < 0.15
+    assert a_stable[0] == a_stable[1]
+    if all(a_stable):
+        r_t = ct["A"]["metrics"]["rms_um"] / f_t
+        r_w = cw["A"]["metrics"]["rms_um"] / f_w
+        print(f"{name}: full-scale A/F RMS {r_t:.3f} / {r_w:.3f}")
+        assert abs(r_w / r_t - 1) < 0.15

@@ -71,8 +71,8 @@ def _without(tmp_path, *keys):
 
 def test_schema1_file_without_added_entries_gets_their_documented_defaults(tmp_path):
     """A file written before air_fraction, air_polytropic and scheme existed loads; it runs the
-    integrator it was written for (scheme 1), bit for bit the same as with those entries spelt
-    out at their defaults."""
+    integrator it was written for (scheme 1), exactly as with those entries spelt out at their
+    defaults."""
     old = load_rig(_without(tmp_path, "air_fraction", "air_polytropic", "scheme"))
     assert set(old.defaulted) == {"hydraulics.air_fraction", "hydraulics.air_polytropic", "integrator.scheme"}
     for (section, key), (value, meaning) in ADDED_DEFAULTS.items():

@@ -34,6 +34,7 @@ KINDS = ("relative", "absolute")
 # count size, which is a build constant of the firmware (one library per value)
 NOT_VARIED = {("integrator", "dt"): "the solver's time step, not a rig tolerance",
               ("integrator", "substeps"): "the solver's sub-steps, not a rig tolerance",
+              ("integrator", "scheme"): "the solver's scheme, not a rig tolerance",
               ("encoder", "resolution"): "a build constant of the firmware (the count size), not a tolerance"}
 TOP_KEYS = ("schema", "name", "description", "suite", "rig", "cam", "controllers", "scales", "plugins",
             "samples", "seed", "rpm", "settle_cycles", "supervision", "vary")

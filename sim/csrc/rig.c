@@ -68,10 +68,10 @@ static double tanh_sat(double x)
 
 /* Turbulent orifice law sqrt(2 dp / rho) sgn(dp), made laminar for
  * |dp| << dp_laminar so that the Jacobian stays finite at dp = 0. */
-static double orifice_speed(double dp, double dp_lam, double rho)
+static double orifice_speed(double dp, double dp_lam, double k_or)
 {
     double root = sqrt(sqrt(dp * dp + dp_lam * dp_lam));
-    return sqrt(2.0 / rho) * dp / root;
+    return k_or * dp / root;   /* k_or = sqrt(2 / rho), taken once per call of the valve law */
 }
 
 /* Effective bulk modulus of oil with free (entrained) air at absolute pressure pc
@@ -103,7 +103,7 @@ void hc_rig_valve_flows(const hc_rig_params *p, double xs, double p1, double p2,
         xe -= p->valve_null_gain_deficit * p->valve_null_width * tanh_sat(xsc / p->valve_null_width);
     double pos = xe > 0.0 ? xe : 0.0, neg = xe < 0.0 ? -xe : 0.0;
     double cdw = p->valve_c_d * p->valve_w_area;
-    double pt = p->hydraulics_p_tank, dpl = p->valve_dp_laminar, rho = p->hydraulics_rho;
+    double pt = p->hydraulics_p_tank, dpl = p->valve_dp_laminar, rho = sqrt(2.0 / p->hydraulics_rho);
     *q1 = cdw * ((p->valve_x_leak + pos) * orifice_speed(ps - p1, dpl, rho)
                - (p->valve_x_leak + neg) * orifice_speed(p1 - pt, dpl, rho));
     *q2 = cdw * ((p->valve_x_leak + neg) * orifice_speed(ps - p2, dpl, rho)
@@ -162,7 +162,8 @@ static void rhs(const hc_rig_params *p, const hc_inputs *u, const double *x, dou
 
     /* piston: viscous + Coulomb/Stribeck friction (smoothed sign), end stops */
     double vr = v / p->actuator_v_stribeck;
-    double stribeck = vr * vr < 745.0 ? exp(-vr * vr) : 0.0;
+    /* exp(-40) = 4e-18: beyond, the Stribeck term is below the Coulomb term's last bit */
+    double stribeck = vr * vr < 40.0 ? exp(-vr * vr) : 0.0;
     double f_fric = (p->actuator_f_coulomb + (p->actuator_f_static - p->actuator_f_coulomb) * stribeck)
                   * tanh_sat(v / p->actuator_v_smooth) + p->actuator_b_viscous * v;
     double f_stop = 0.0, hs = p->actuator_half_stroke;
@@ -251,8 +252,10 @@ static void clamp_state(hc_rig *r)
 
 /* The first integrator (integrator_scheme 1): classical RK4, integrator_substeps equal steps,
  * the set-point taken at each sub-step's midpoint and the LVDT noise (Ornstein-Uhlenbeck,
- * exact discretisation) drawn per sub-step, both held over the sub-step.  Kept bit for bit so
- * that a rig file written before the adaptive integrator gives the numbers it gave then. */
+ * exact discretisation) drawn per sub-step, both held over the sub-step.  Kept so that a rig
+ * file written before scheme 2 gives the numbers it gave then (to rounding: the shared right-hand
+ * side's tanh and Stribeck evaluations changed in the last bits; 8e-16 relative on a 12.5 s run of
+ * the default rig against main a23f594's build). */
 static void advance_rk4(hc_rig *r, const hc_drive *d)
 {
     const hc_rig_params *p = &r->p;
