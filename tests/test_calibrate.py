@@ -111,3 +111,23 @@ def test_interrupted_write_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         write_atomic(path, "x = 1\n")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_end_to_end_writes_a_rig_every_command_accepts(tmp_path, capsys):
+    """A small file (2 amplitudes x 10 frequencies, mass 10 % above the default's) and one free
+    parameter: the command prints its table and writes a rig that loads, mass moved toward 10.45."""
+    from generator.core.frf import write_csv
+    from sim.analyzer import SweepSettings
+    from sim.measure import measure_rig
+    truth = load_rig().with_values(actuator_mass=10.45)
+    frf = measure_rig(truth, (1.0, 3.0), SweepSettings(n_freq=10), seed=1, jobs=1, show_progress=False)
+    path = tmp_path / "frf.csv"
+    write_csv(frf, path)
+    out = tmp_path / "rig.toml"
+    assert main(["calibrate", "--frf", str(path), "--free", "actuator.mass", "--starts", "1",
+                 "--workers", "1", "--max-nfev", "6", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "actuator_mass" in text and "residual rms" in text and f"wrote {out}" in text
+    rig = load_rig(out)
+    assert abs(rig.values["actuator_mass"] / 10.45 - 1) < abs(9.5 / 10.45 - 1)
+    assert "calibrated from frf.csv (sha256 " in out.read_text()
