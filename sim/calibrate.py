@@ -164,7 +164,7 @@ def analyse(frf: FrfSet, start: RigParams, names, best: dict, runs: list[dict]) 
         v = vt[j]
         members = [(names[i], float(v[i])) for i in np.argsort(-np.abs(v)) if abs(v[i]) >= 0.2]
         group = {"members": [k for k, _ in members], "direction": {k: c for k, c in members},
-                 "singular_ratio": float(s[j] / s[0])}
+                 "vector": [float(x) for x in v], "singular_ratio": float(s[j] / s[0])}
         if len(members) == 2:
             (a, ca), (b, cb) = members
             # moving along v leaves the data unchanged: what is fixed is a^cb * b^(-ca) (normalised)

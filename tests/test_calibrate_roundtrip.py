@@ -54,21 +54,16 @@ def test_identifiable_parameters_within_10_percent(name):
           f"groups {[g['members'] for g in cal.groups]}")
     assert ok, "the data identify no parameter"
     assert all(abs(e) < 0.10 for e in errs.values())
-    # the parameters the truth changed are found: identified within 10 %, or in a group whose
-    # determined combination is within 10 %
-    changed = [k for k in FREE_AUTO if truth.values[k] != load_rig().values[k]]
-    for k in changed:
-        if k in ok:
-            continue
-        g = next(g for g in cal.groups if k in g["members"])
-        assert len(g["members"]) == 2, g
-        (a, ca), (b, cb) = g["direction"].items()
-        # along the group's direction (ca, cb) the data do not move: what they fix is the
-        # combination w . ln(theta) with w = (cb, -ca), here within 10 % (relative, in log)
-        est = cb * math.log(cal.estimate[a]) - ca * math.log(cal.estimate[b])
-        tru = cb * math.log(truth.values[a]) - ca * math.log(truth.values[b])
-        assert abs(est - tru) < 0.10 * math.hypot(ca, cb), (k, g)
-
+    # what the data determine is found: the log-error with the unseparable directions (the
+    # Jacobian's near-null space, cal.groups' vectors) projected out is within 10 % everywhere,
+    # so every changed parameter is either identified or moved along a direction the data
+    # cannot see (e.g. beta and v_dead only through beta / V)
+    d = np.array([math.log(cal.estimate[k] / truth.values[k]) for k in cal.names])
+    vu = np.array([g["vector"] for g in cal.groups]).reshape(-1, len(cal.names))
+    q, _ = np.linalg.qr(vu.T) if vu.size else (np.zeros((len(cal.names), 0)), None)
+    d_seen = d - q @ (q.T @ d)
+    print(f"{name}: log-error with the unseparable directions removed, max {np.max(np.abs(d_seen)):.4f}")
+    assert np.max(np.abs(d_seen)) < 0.10
 
 STEP_MM = (0.1, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)      # Table II's steps (and its 0.1 mm base)
 
