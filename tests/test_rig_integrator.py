@@ -50,12 +50,16 @@ def test_stiffness_bound_adds_steps_where_fixed_steps_would_not_hold():
     assert np.max(np.abs(runs[3.0] - runs[40.0])) < 1e-3 * np.max(np.abs(runs[40.0]))
 
 
-def test_same_seed_same_numbers_and_noise_per_period():
+def test_same_seed_same_numbers_and_the_noise_realisation_of_scheme_1():
     u = 1e-3 * np.sin(2 * np.pi * 37.0 * 5e-4 * np.arange(4000))
     a = Rig(seed=3).run(u)["lvdt_m"]
     b = Rig(seed=3).run(u)["lvdt_m"]
     c = Rig(seed=4).run(u)["lvdt_m"]
     assert np.array_equal(a, b) and not np.array_equal(a, c)
+    # the noise is drawn on scheme 1's grid: with the same seed the two schemes differ by the
+    # integrator only (1e-6 m on this 1 mm run), another seed's noise differs by far more
+    old = Rig(load_rig().with_values(integrator_scheme=1.0, integrator_substeps=10.0), seed=3).run(u)["lvdt_m"]
+    assert np.max(np.abs(old - a)) < 0.2 * np.max(np.abs(c - a))
 
 
 def _without(tmp_path, *keys):

@@ -16,7 +16,7 @@
  *   encoder       laser encoder, x_p quantised to its resolution
  * Integration, classical RK4 either way: integrator_scheme 2 (the default rig) with the
  *   inputs continuous inside a control period (the analyzer's sine and the pump ripple at each
- *   stage's time, the LVDT noise interpolated between per-period samples) and more sub-steps
+ *   stage's time, the LVDT noise on scheme 1's 50 us grid) and more sub-steps
  *   where a stiffness bound asks for them; integrator_scheme 1 (rig files written before
  *   scheme 2): integrator_substeps steps per period, noise and set-point held per sub-step.
  */
@@ -231,16 +231,6 @@ static double drive_at(const hc_drive *d, double t)
     return d->sine ? d->amp * sin(d->w * (t - d->t0)) : d->v;
 }
 
-/* Pump ripple on the supply at time t. */
-static double supply_at(const hc_rig *r, double t)
-{
-    const hc_rig_params *p = &r->p;
-    double ps = r->supply_scale * p->hydraulics_p_supply;
-    if (p->hydraulics_ripple_rel == 0.0) return ps;
-    return ps * (1.0 + p->hydraulics_ripple_rel
-                       * sin(6.283185307179586 * p->hydraulics_ripple_freq * t + r->ripple_phase));
-}
-
 static void clamp_state(hc_rig *r)
 {
     const hc_rig_params *p = &r->p;
@@ -289,15 +279,23 @@ static void advance_rk4(hc_rig *r, const hc_drive *d)
     r->steps += (uint64_t)nsub;
 }
 
-/* Inputs at time t0 + tau of the period [t0, t0 + dt]: the LVDT noise interpolated linearly
- * between its values at the period's ends (an Ornstein-Uhlenbeck sample per period), so every
- * input is continuous inside a period and the integrator keeps its order. */
-static void inputs_at(const hc_rig *r, const hc_drive *d, double t0, double tau, double n0, double n1,
-                      hc_inputs *u)
+/* The LVDT noise's sample grid inside a control period: HC_NOISE_SUB Ornstein-Uhlenbeck samples
+ * (exact discretisation), each held over dt / HC_NOISE_SUB.  10 is the grid scheme 1 draws with
+ * its 10 sub-steps, so both schemes see the same noise process and, for a seed, the same
+ * realisation (scheme 2's steps need not align with the grid). */
+#define HC_NOISE_SUB 10
+
+/* Inputs at time t0 + tau of the period [t0, t0 + dt]: set-point and ripple at that time, the
+ * noise sample held over the grid interval that contains it. */
+static void inputs_at(const hc_rig *r, const hc_drive *d, double t0, double tau, const double *noise,
+                      double p_supply, hc_inputs *u)
 {
+    int k = (int)(tau * HC_NOISE_SUB / r->p.integrator_dt);
+    if (k > HC_NOISE_SUB - 1) k = HC_NOISE_SUB - 1;
+    if (k < 0) k = 0;
     u->v3m = drive_at(d, t0 + tau);
-    u->noise_v = n0 + (n1 - n0) * (tau / r->p.integrator_dt);
-    u->p_supply = supply_at(r, t0 + tau);
+    u->noise_v = noise[k];
+    u->p_supply = p_supply;
 }
 
 /* Largest |eigenvalue| of the model's Jacobian near the state x over the next period, bounded
@@ -352,29 +350,48 @@ static double stiffness(const hc_rig *r, double p_supply)
 
 /* Continuous-input RK4 (integrator_scheme 2, the default rig's integrator): the set-point
  * (the analyzer's sine, or the DAC's held value) and the pump ripple taken at each stage's own
- * time, the LVDT noise drawn once per control period (Ornstein-Uhlenbeck, exact at dt) and
- * interpolated linearly inside it, so that every input is smooth inside a period and RK4 keeps
- * its fourth order; the step count per period is integrator_substeps, raised where the
+ * time, so that the deterministic inputs are smooth inside a period and RK4 keeps its fourth
+ * order on them; the LVDT noise on scheme 1's grid (HC_NOISE_SUB); the step count per period is integrator_substeps, raised where the
  * stiffness bound above says h |lambda| would exceed HC_RK4_STABLE. */
 static void advance_rk4c(hc_rig *r, const hc_drive *d)
 {
     const hc_rig_params *p = &r->p;
     double dt = p->integrator_dt;
-    double wn = 6.283185307179586 * p->lvdt_noise_bandwidth;
-    double an = exp(-wn * dt), bn = p->lvdt_noise_rms * sqrt(1.0 - an * an);
-    double n0 = r->noise_v, n1 = an * n0 + bn * rng_gauss(&r->rng);
+    double wn = 6.283185307179586 * p->lvdt_noise_bandwidth, hn = dt / HC_NOISE_SUB;
+    double an = exp(-wn * hn), bn = p->lvdt_noise_rms * sqrt(1.0 - an * an);
+    double noise[HC_NOISE_SUB];
+    for (int k = 0; k < HC_NOISE_SUB; k++) {
+        r->noise_v = an * r->noise_v + bn * rng_gauss(&r->rng);
+        noise[k] = r->noise_v;
+    }
     double ps_max = r->supply_scale * p->hydraulics_p_supply * (1.0 + p->hydraulics_ripple_rel);
     double need = ceil(dt * stiffness(r, ps_max) / HC_RK4_STABLE);
     int nsub = (int)p->integrator_substeps;
     if (need > nsub) nsub = need > HC_MAX_SUBSTEPS ? HC_MAX_SUBSTEPS : (int)need;
     double h = dt / nsub, t0 = r->t;
     double k1[HC_NX], k2[HC_NX], k3[HC_NX], k4[HC_NX], xt[HC_NX];
+    /* pump ripple at the stage times t0 + j h / 2: sin(theta0 + j delta) by rotation from the
+     * period's start (exact to rounding, restarted every period) */
+    double ps = r->supply_scale * p->hydraulics_p_supply, rel = p->hydraulics_ripple_rel;
+    double rs = 0.0, rc = 1.0;
+    if (rel != 0.0) {
+        double wr = 6.283185307179586 * p->hydraulics_ripple_freq;
+        if (r->rip_nsub != nsub) {
+            r->rip_cd = cos(0.5 * wr * h);
+            r->rip_sd = sin(0.5 * wr * h);
+            r->rip_nsub = nsub;
+        }
+        rs = sin(wr * t0 + r->ripple_phase);
+        rc = cos(wr * t0 + r->ripple_phase);
+    }
     hc_inputs u0, um, u1;
-    inputs_at(r, d, t0, 0.0, n0, n1, &u0);
+    inputs_at(r, d, t0, 0.0, noise, ps * (1.0 + rel * rs), &u0);
     for (int s = 0; s < nsub; s++) {
-        double tau = s * h;
-        inputs_at(r, d, t0, tau + 0.5 * h, n0, n1, &um);
-        inputs_at(r, d, t0, s + 1 == nsub ? dt : tau + h, n0, n1, &u1);
+        double tau = s * h, t;
+        t = rs * r->rip_cd + rc * r->rip_sd; rc = rc * r->rip_cd - rs * r->rip_sd; rs = t;
+        inputs_at(r, d, t0, tau + 0.5 * h, noise, ps * (1.0 + rel * rs), &um);
+        t = rs * r->rip_cd + rc * r->rip_sd; rc = rc * r->rip_cd - rs * r->rip_sd; rs = t;
+        inputs_at(r, d, t0, s + 1 == nsub ? dt : tau + h, noise, ps * (1.0 + rel * rs), &u1);
         rhs(p, &u0, r->x, k1);
         for (int k = 0; k < HC_NX; k++) xt[k] = r->x[k] + 0.5 * h * k1[k];
         rhs(p, &um, xt, k2);
@@ -390,7 +407,6 @@ static void advance_rk4c(hc_rig *r, const hc_drive *d)
     r->steps += (uint64_t)nsub;
     if (nsub > (int)p->integrator_substeps) r->stiff_periods++;
     r->t = t0 + dt;
-    r->noise_v = n1;
 }
 
 /* Advance one control period with the set-point given by d. */

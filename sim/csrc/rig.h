@@ -109,6 +109,8 @@ typedef struct {
     uint32_t stop_hits;     /* sub-steps spent inside an end stop             */
     uint64_t steps;         /* integrator steps since init                    */
     uint64_t stiff_periods; /* scheme 2: periods the stiffness bound added steps to */
+    int rip_nsub;           /* scheme 2: sub-step count the ripple rotation below is for */
+    double rip_cd, rip_sd;  /* cos, sin of the ripple's phase advance over half a sub-step */
     hc_sat_limits sat_limits; /* what counts as saturated (set by hc_rig_init) */
     hc_sat_counts sat;      /* saturation counters since init                 */
 } hc_rig;
