@@ -32,6 +32,7 @@ FREE_AUTO = ("amplifier_k_a", "valve_k_pilot", "valve_w_area", "valve_null_gain_
 FIT_SPAN = 4.0          # each parameter within [start / FIT_SPAN, start * FIT_SPAN] and its range
 START_SPREAD = 1.6      # multi-start: starts log-uniform within start */ START_SPREAD
 MODEL_REL = 2.5e-3      # the rig integrator's stated tolerance (tests/test_rig_integrator.py)
+FIT_INTEGRATOR = {"integrator_scheme": 2.0, "integrator_substeps": 3.0}   # the fit's model runs
 NO_SE_REL = 0.01        # relative standard error assumed where the file has none
 IDENT_RATIO = 1e-2      # singular value ratio below which a direction is not identified
 REPORT_BELOW_HZ = 200.0  # the largest dB / deg residual per amplitude is reported below this
@@ -76,10 +77,11 @@ def bounds(start: RigParams, names) -> tuple[np.ndarray, np.ndarray]:
 
 def model_frf(params: RigParams, amplitudes_mm, freqs_hz) -> np.ndarray:
     """The analyzer's responses of the noise-free rig model at the given amplitudes and
-    frequencies (each amplitude on a fresh rig, settled 50 ms at null first, as measure)."""
+    frequencies (each amplitude on a fresh rig, settled 50 ms at null first, as measure), with
+    integrator scheme 2 whatever the rig file's (its error is within MODEL_REL, in sigma)."""
     from .analyzer import SweepSettings, sweep_amplitude
     from .rig import Rig
-    quiet = params.with_values(lvdt_noise_rms=0.0, hydraulics_ripple_rel=0.0)
+    quiet = params.with_values(lvdt_noise_rms=0.0, hydraulics_ripple_rel=0.0, **FIT_INTEGRATOR)
     out = np.empty((len(amplitudes_mm), len(freqs_hz)), dtype=complex)
     for i, a in enumerate(amplitudes_mm):
         rig = Rig(quiet, seed=0)

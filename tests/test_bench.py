@@ -11,7 +11,7 @@ EXPECTED_ROWS = {
     "protocol.FrameDecoder: frames decoded per s",
     "command ack latency (emulator)", "pipeline: measure (6 amplitudes)", "pipeline: design A-F",
     "pipeline: table3", "campaign: cases/s per worker (1 worker)", "campaign: cases/s per worker (2 workers)",
-    "rig model: scheme 1 (RK4, 10 held sub-steps)", "rig model: speed-up over scheme 1",
+    "rig model: scheme 2 (RK4, 3 continuous sub-steps)", "rig model: scheme 2 speed-up over scheme 1",
     "calibrate: six-amplitude file, --free auto",
 }
 

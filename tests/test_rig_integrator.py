@@ -17,15 +17,17 @@ deviation from the converged (40 sub-step) solution, 1-500 Hz, noise and ripple 
 against the same reference)."""
 
 
+SCHEME2 = {"integrator_scheme": 2.0, "integrator_substeps": 3.0}
+
+
 def _quiet(**changes):
-    return load_rig().with_values(lvdt_noise_rms=0.0, hydraulics_ripple_rel=0.0, **changes)
+    return load_rig().with_values(lvdt_noise_rms=0.0, hydraulics_ripple_rel=0.0, **{**SCHEME2, **changes})
 
 
 @pytest.mark.parametrize("amp_mm", [0.5, 5.0])
 def test_scheme2_frf_within_stated_tolerance_of_converged(amp_mm):
     st = SweepSettings(n_freq=24)
     rig = _quiet()
-    assert rig.values["integrator_scheme"] == 2 and rig.values["integrator_substeps"] == 3
     _, h = measure_amplitude(rig, amp_mm, st, seed=0)
     _, h_ref = measure_amplitude(_quiet(integrator_substeps=40.0), amp_mm, st, seed=0)
     dev = np.max(np.abs(h / h_ref - 1.0))
@@ -52,9 +54,10 @@ def test_stiffness_bound_adds_steps_where_fixed_steps_would_not_hold():
 
 def test_same_seed_same_numbers_and_the_noise_realisation_of_scheme_1():
     u = 1e-3 * np.sin(2 * np.pi * 37.0 * 5e-4 * np.arange(4000))
-    a = Rig(seed=3).run(u)["lvdt_m"]
-    b = Rig(seed=3).run(u)["lvdt_m"]
-    c = Rig(seed=4).run(u)["lvdt_m"]
+    s2 = load_rig().with_values(**SCHEME2)
+    a = Rig(s2, seed=3).run(u)["lvdt_m"]
+    b = Rig(s2, seed=3).run(u)["lvdt_m"]
+    c = Rig(s2, seed=4).run(u)["lvdt_m"]
     assert np.array_equal(a, b) and not np.array_equal(a, c)
     # the noise is drawn on scheme 1's grid: with the same seed the two schemes differ by the
     # integrator only (1e-6 m on this 1 mm run), another seed's noise differs by far more
@@ -67,7 +70,6 @@ def _without(tmp_path, *keys):
     for key in keys:
         text, n = re.subn(rf"^{key} = .*\n", "", text, count=1, flags=re.M)
         assert n == 1, key
-    text = text.replace("value = 3, unit = \"1\"", "value = 10, unit = \"1\"")
     path = tmp_path / "old.toml"
     path.write_text(text)
     return path
@@ -89,7 +91,7 @@ def test_schema1_file_without_added_entries_gets_their_documented_defaults(tmp_p
 
 def test_scheme_other_than_1_or_2_is_refused(tmp_path):
     from generator.core.errors import InputError
-    text = DEFAULT_RIG.read_text().replace("scheme = { value = 2,", "scheme = { value = 1.5,")
+    text = DEFAULT_RIG.read_text().replace("scheme = { value = 1,", "scheme = { value = 1.5,")
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(InputError, match=r"\[integrator\] scheme must be 1"):

@@ -41,13 +41,14 @@ def bench_rig(sim_seconds: float, runs: int) -> dict:
 
 
 def bench_rig_speedup(sim_seconds: float, runs: int) -> list[dict]:
-    """The same call on the default rig with schema 1's integrator (RK4, 10 sub-steps, inputs
-    held per sub-step: what a rig file without [integrator] scheme runs) and with the default
-    rig's own (scheme 2), timed alternately so their ratio compares like with like (issue 28)."""
+    """The same call on the default rig with integrator scheme 1 (RK4, 10 sub-steps, inputs held
+    per sub-step: the default's, and what a file without [integrator] scheme runs) and with
+    scheme 2 (continuous inputs, 3 sub-steps, stiffness bound), timed alternately so their ratio
+    compares like with like (issue 28)."""
     from sim.rig import Rig
     from sim.rigparams import load_rig
 
-    new = Rig(seed=0)
+    new = Rig(load_rig().with_values(integrator_scheme=2.0, integrator_substeps=3.0), seed=0)
     old = Rig(load_rig().with_values(integrator_scheme=1.0, integrator_substeps=10.0), seed=0)
     n = int(sim_seconds / new.dt)
     u = 1e-3 * np.sin(2 * np.pi * 10.0 * new.dt * np.arange(n))
@@ -61,8 +62,9 @@ def bench_rig_speedup(sim_seconds: float, runs: int) -> list[dict]:
             t.append(time.perf_counter() - t0)
         s_old.append(sim_seconds / t[0])
         ratio.append(t[0] / t[1])
-    return [{"name": "rig model: scheme 1 (RK4, 10 held sub-steps)", "unit": "simulated s / wall s", **_stats(s_old)},
-            {"name": "rig model: speed-up over scheme 1", "unit": "x", **_stats(ratio)}]
+    return [{"name": "rig model: scheme 2 (RK4, 3 continuous sub-steps)", "unit": "simulated s / wall s",
+             **_stats([s * r for s, r in zip(s_old, ratio)])},
+            {"name": "rig model: scheme 2 speed-up over scheme 1", "unit": "x", **_stats(ratio)}]
 
 
 def bench_calibration(frf_path: Path, quick: bool) -> dict:
