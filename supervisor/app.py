@@ -11,12 +11,13 @@ from __future__ import annotations
 import gc
 import threading
 import time
+from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
 
 import numpy as np
 from textual.app import App, ComposeResult, SystemCommand
-from textual.binding import Binding
+from textual.binding import Binding, BindingsMap
 from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
 from textual.widgets import Footer, Header, Input, Label, Static
@@ -48,6 +49,8 @@ SLOW_EVERY = 3
 DT_S = TICK_S
 HISTORY_CYCLES = 10                  # 1 s at 600 r/min: a switch marker stays in view for a second
 SCALE_STEP = 0.1
+REPLAY_ACTIONS = ("replay_pause", "replay_seek(-5)", "replay_seek(5)", "replay_speed(0.5)", "replay_speed(2)",
+                  "pause")
 GC_YOUNG = 20_000                    # gc generation-0 threshold while the screen runs (default 700)
 
 
@@ -103,6 +106,12 @@ class SupervisorApp(App):
     def __init__(self, link, *, suite_hash: str | None = None, board_names: list[str] | None = None,
                  settings: dict | None = None, record_dir="recordings", on_exit=None):
         super().__init__()
+        if link.read_only:
+            # the footer lists the replay's keys, not the board's (which stay bound: pressed, they
+            # are refused with the reason, "replay is read-only"); the transport keys before the
+            # focused widget's own (the event log scrolls on the arrows)
+            self._bindings = BindingsMap([replace(b, show=True, priority=True) if b.action in REPLAY_ACTIONS
+                                          else replace(b, show=b.action == "quit") for b in self.BINDINGS])
         self.link = link
         self.suite_hash = suite_hash
         self.settings = dict(settings or {})
@@ -185,7 +194,7 @@ class SupervisorApp(App):
         # a change of the link, the board (controller, state, faults, selection), the segments or a
         # warning shows at once, whatever the turn
         alarm = (s.link.connected, s.link.message, s.link.finished, s.board.faults, s.board.controller,
-                 s.board.state, s.board.select, len(s.segments), tuple(warn), self.paused)
+                 s.board.state, s.board.select, len(s.segments), tuple(warn), self.paused, panels.is_stale(s))
         changed = alarm != self._alarm
         self._alarm = alarm
         if turn == 0 or changed:
@@ -193,7 +202,7 @@ class SupervisorApp(App):
             self._panel("board", panels.board_text(s, self.suite_hash, now))
             self._panel("metrics", panels.metrics_text(s, now))
         if turn == 2 or changed:
-            self._panel("segments", panels.segments_text(s.segments, names))
+            self._panel("segments", panels.segments_text(s.segments, names, stale=panels.stale_note(s, now)))
         self._panel("commands", panels.commands_text(self.session.desk.lines()))
         self._w["events"].pull(self.session.events, names)
         sub = self.link.name + (f"  ⚠ {'; '.join(warn)}" if warn else "") + ("  [PAUSED]" if self.paused else "")

@@ -125,6 +125,7 @@ class ReplayLink:
         self._ev_next = 0
         self._released: list[dict] = []
         self._ends, self._times = _segment_times(self._body, dt_s)
+        self._anchors = self._time_anchors()
         self._pos = 0          # bytes released
         self._seg = 0
         self._t0 = None
@@ -181,6 +182,40 @@ class ReplayLink:
             self.finished = False
             self._seeked = True
             return t
+
+    def _time_anchors(self) -> list[tuple[float, float]]:
+        """(play time, recorded wall time) pairs: every recorded event with its host time `t`, at
+        the play time of its place in the stream; before the first, the header's start."""
+        out = []
+        for off, doc in self._events:
+            try:
+                t_rec = float(doc["t"])
+            except (KeyError, TypeError, ValueError):
+                continue
+            seg = bisect.bisect_left(self._ends, off)
+            play = self._times[seg] if seg < len(self._times) else (self._times[-1] if self._times else 0.0)
+            out.append((play, t_rec))
+        if not out:
+            from datetime import datetime
+            try:
+                start = datetime.fromisoformat(str(self.header.get("started_utc"))).timestamp()
+            except (TypeError, ValueError):
+                start = 0.0
+            out.append((0.0, start))
+        return out
+
+    def recorded_time(self) -> float:
+        """The host wall clock (time.time()) of the recording at the play position: the last
+        recorded event before it plus the board's time since (sample index x tick), so that a
+        replay's lines (faults, state changes, segment starts, the fault banner) carry the time
+        they had when recorded, as its commands do.  Precise to one read of the replay (about
+        10 ms of play time, times the speed)."""
+        with self._lock:
+            play = min(self._play_time(), self.duration_s)
+        plays = [a[0] for a in self._anchors]
+        i = max(0, bisect.bisect_right(plays, play) - 1)
+        p0, t0 = self._anchors[i]
+        return t0 + (play - p0)
 
     def take_seek(self) -> bool:
         with self._lock:

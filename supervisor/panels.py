@@ -51,14 +51,24 @@ def link_text(s, now: float, paused: bool = False) -> Text:
     if not L.connected and not L.read_only:
         t.append(f"{L.message}  (reconnecting)\n", style="red")
     st = L.stats
+    stale = is_stale(s)
     if not L.read_only:
         board = health.board_rate_hz(s.board.decimation) if s.board.sample_index is not None else None
         age = "-" if L.data_age_s is None else (f"{L.data_age_s * 1e3:.0f} ms" if L.data_age_s < 10
                                                  else f"{L.data_age_s:.0f} s")
-        t.append(f"data age {age:>7}   received {L.samples_per_s:5.0f} of "
-                 f"{'-' if board is None else f'{board:.0f}'} samples/s\n",
-                 style="bold yellow" if warn else "")
-    t.append(f"frames/s {L.frames_per_s:7.1f}   samples/s {L.samples_per_s:7.0f}\n")
+        if stale:
+            # the source stopped: no rate is being measured, and the last one is not shown as if it were
+            quiet = "" if L.last_rx is None else f"; no data for {now - L.last_rx:.1f} s"
+            t.append(f"data age {age:>7}   received - of {'-' if board is None else f'{board:.0f}'} "
+                     f"samples/s (STALE{quiet})\n", style="bold grey50")
+        else:
+            t.append(f"data age {age:>7}   received {L.samples_per_s:5.0f} of "
+                     f"{'-' if board is None else f'{board:.0f}'} samples/s\n",
+                     style="bold yellow" if warn else "")
+    if stale:
+        t.append("frames/s       -   samples/s       -   (STALE)\n", style="grey50")
+    else:
+        t.append(f"frames/s {L.frames_per_s:7.1f}   samples/s {L.samples_per_s:7.0f}\n")
     t.append(f"CRC errors {st.crc_errors}  seq gaps {st.seq_gaps}  samples lost {L.samples_lost}\n",
              style="yellow" if (st.crc_errors or st.seq_gaps or L.samples_lost) else "")
     t.append(f"truncated {st.truncated}  dup {st.duplicates}  garbage {st.garbage_bytes} B\n", style="dim")
@@ -210,10 +220,13 @@ def commands_text(lines: list[str]) -> Text:
     return t
 
 
-def segments_text(rows: list, names, limit: int = 6) -> Text:
-    """The segment table: per controller segment, start, duration, revolutions, Table III figures."""
+def segments_text(rows: list, names, limit: int = 6, stale: Text | None = None) -> Text:
+    """The segment table: per controller segment, start, duration, revolutions, Table III figures;
+    `stale` (stale_note): the source stopped, the table is greyed under that note."""
     import time as _time
     t = Text()
+    if stale is not None:
+        t.append_text(stale)
     t.append("segments   start     duration  revs   max |e|   RMS e  cyc-cyc [um]\n", style="bold")
     if not rows:
         t.append("(none yet)\n", style="dim")
@@ -225,7 +238,7 @@ def segments_text(rows: list, names, limit: int = 6) -> Text:
                if r["max_um"] is not None else "   (no whole cycle yet)")
         start = _time.strftime("%H:%M:%S", _time.localtime(r["start_t"]))
         t.append(f"{name:<10} {start}  {r['duration_s']:7.1f} s {r['revolutions']:5d} {fig}\n",
-                 style="bold" if r is rows[-1] else "")
+                 style="grey50" if stale is not None else "bold" if r is rows[-1] else "")
     return t
 
 

@@ -44,7 +44,10 @@ class Session:
                  clock=time.monotonic):
         self.link = link
         self.clock = clock
-        self.events = state.events if state is not None else EventLog()
+        # a replay's lines carry the recorded time (ReplayLink.recorded_time), a live one the host's
+        rec_clock = getattr(link, "recorded_time", None) if link.read_only else None
+        self.events = (state.events if state is not None
+                       else EventLog(clock=rec_clock) if rec_clock is not None else EventLog())
         self.state = state or TelemetryState(link.name, read_only=link.read_only, events=self.events, clock=clock)
         self.desk = desk or CommandDesk()
         if self.desk.on_change is None:
@@ -126,7 +129,9 @@ class Session:
     def _lost(self, why: str) -> None:
         self.link.close()
         self._lost_at = self.clock()
-        self.state.set_link(connected=False, message=f"LINK LOST: {why}", lost_count=self.state.link.lost_count + 1)
+        # the rates were of the data that stopped: not carried on as if still measured
+        self.state.set_link(connected=False, message=f"LINK LOST: {why}", lost_count=self.state.link.lost_count + 1,
+                            frames_per_s=0.0, samples_per_s=0.0)
         self.events.add("link", f"link lost: {why}", "error", self.state.board.sample_index)
 
     def _serve(self, stop: threading.Event) -> None:

@@ -1,0 +1,180 @@
+"""What the operator sees when a source stops, and in a replay (issue 30, items 4 and 5): Pilot.
+
+A synthetic board (protocol frames made here, paced by the wall clock, answering pings) stands in
+for the board where what is checked is the screen's own rule, not the firmware: after a link loss
+every live figure is marked stale (none is carried on as if still measured); a replay's every
+line carries the recorded time, and its footer lists the replay's keys.
+"""
+from __future__ import annotations
+
+import asyncio
+import time
+
+import pytest
+
+from generator.codegen import protocol as pr
+from supervisor.app import SupervisorApp
+from supervisor.link import LinkDown, ReplayLink
+from supervisor.recording import Recorder
+from sv_pilot import text as _text, until as _until
+
+pytestmark = pytest.mark.filterwarnings("ignore::ResourceWarning")
+
+DT = 0.0005
+N = 200                       # samples a revolution (600 r/min)
+
+
+def _rec(k: int, controller: int = 0, status: int = 0, faults: int = 0) -> dict:
+    return {"ref_m": 1e-3 * ((k % N) / N), "pos_counts": k % N, "err_m": 2e-6 if k % N else -3e-6,
+            "v3m_m": 1e-3, "u_rc_m": 0.0, "u_ff_m": 0.0, "controller": controller, "plugins": 3,
+            "status": status, "faults": faults, "select": 0}
+
+
+def _frames(first: int, n: int, at=lambda k: {}) -> bytes:
+    out = b""
+    for i in range(first, first + n, 8):
+        fault = at(i).get("faults", 0)
+        out += b"\x00" + pr.encode_telemetry(i // 8 & 0xFF, i, [_rec(k, **at(k)) for k in range(i, i + 8)],
+                                            first_fault=fault & -fault)
+    return out
+
+
+class SyntheticBoard:
+    """2000 samples/s by the wall clock until `stop_after_s`, then silence and no port."""
+
+    read_only = False
+    name = "synthetic board"
+
+    def __init__(self, stop_after_s: float):
+        self.stop_after = stop_after_s
+        self.t0 = None
+        self.sent = 0
+        self.out = b""
+
+    def open(self) -> None:
+        if self.t0 is not None:
+            raise LinkDown("the board is gone")
+        self.t0 = time.monotonic()
+
+    def read(self) -> bytes:
+        time.sleep(0.01)
+        el = time.monotonic() - self.t0
+        if el > self.stop_after:
+            return b""
+        due = int(el / DT) // 8 * 8
+        data, self.out = self.out, b""
+        if due > self.sent:
+            data += _frames(self.sent, due - self.sent)
+            self.sent = due
+        return data
+
+    def write(self, data: bytes) -> None:
+        for fr in pr.FrameDecoder("host").feed(data):
+            if fr.name == "ping":
+                self.out += b"\x00" + pr.encode("pong", 0, token=fr.values["token"], layout_hash=pr.LAYOUT_HASH,
+                                                suite_hash=0, sample_index=self.sent, n_controllers=2,
+                                                controller=0, state=0, faults=0, names=pr.encode_names(["A", "F"]))
+
+    def close(self) -> None:
+        pass
+
+
+def test_every_live_figure_goes_stale_when_its_source_stops():
+    async def main():
+        app = SupervisorApp(SyntheticBoard(stop_after_s=3.0))
+        async with app.run_test(size=(170, 52)) as pilot:
+            st = app.session.state
+            assert await _until(pilot, lambda: st.snapshot(1).link.samples_per_s > 1500
+                                and st.snapshot(1).figures is not None, 5.0)
+            await pilot.pause(0.4)
+            live = _text(app, "#status")
+            assert "LINK OK" in live and " of 2000 samples/s" in live and "STALE" not in live
+            assert "STALE" not in _text(app, "#segments")
+            assert await _until(pilot, lambda: not st.snapshot(1).link.connected, 5.0)
+            await pilot.pause(0.5)
+            status, board, metrics, segs = (_text(app, w) for w in ("#status", "#board", "#metrics", "#segments"))
+            print(f"\nafter the loss:\n{status}\n{segs}")
+            assert "LINK LOST" in status
+            # no rate goes on being shown as if measured: "received 2003 of 2000" was (issue 30)
+            assert "received - of 2000 samples/s (STALE; no data for" in status
+            assert "frames/s       -   samples/s       -   (STALE)" in status
+            assert not any(ch.isdigit() for ch in status.split("frames/s")[1].split("\n")[0])
+            for panel in (board, metrics, segs):
+                assert panel.startswith("STALE: last data"), panel
+            await pilot.press("q")
+    asyncio.run(main())
+
+
+T_REC = 1_600_000_000.0          # 2020-09-13: a recorded time no replay's wall clock can be near
+
+
+def _recording(path) -> dict:
+    """A recording made here: a note at T_REC, 8 s of telemetry with a stop (STOPPING at sample
+    4000, HOLDING at 6000), a fault at 10000 and a switch to controller 1 at 12000, a command
+    event at T_REC + 1 s."""
+    STOP, HOLD = pr.STATUS_BITS["STOPPING"], pr.STATUS_BITS["HOLDING"]
+    fault = pr.FAULT_BITS["TRACKING"]
+
+    def at(k):
+        return {"status": STOP if 4000 <= k < 6000 else HOLD if k >= 6000 else 0,
+                "faults": fault if k >= 10000 else 0, "controller": 1 if k >= 12000 else 0}
+    rec = Recorder(path, {"controllers": ["A", "F"], "dt_s": DT})
+    rec.write_event({"t": T_REC, "kind": "note", "text": "recording to here", "level": "info", "index": None,
+                     "data": {}, "seq": 0})
+    rec.write(_frames(0, 2000, at))
+    rec.write_event({"t": T_REC + 1.0, "kind": "command", "text": "stop (ramp to hold): acknowledged at sample 4000",
+                     "level": "info", "index": 4000, "data": {"label": "stop", "status": "accepted"}, "seq": 1})
+    rec.write(_frames(2000, 14000, at))
+    rec.close()
+    return {"state": 4000, "hold": 6000, "fault": 10000, "switch": 12000}
+
+
+def test_replay_lines_carry_the_recorded_time_and_the_footer_its_keys(tmp_path):
+    path = tmp_path / "r.hcrec"
+    idx = _recording(path)
+
+    async def main():
+        app = SupervisorApp(ReplayLink(path, speed=8.0), board_names=["A", "F"])
+        async with app.run_test(size=(170, 52)) as pilot:
+            st = app.session.state
+            assert await _until(pilot, lambda: st.link.finished, 15.0)
+            await pilot.pause(0.3)
+            evs = app.session.events.all()
+            for kind, i in (("state", idx["state"]), ("state", idx["hold"]), ("fault", idx["fault"]),
+                            ("switch", idx["switch"])):
+                ev = next(e for e in evs if e.kind == kind and e.index == i)
+                # the recorded time of that sample, to within one read of the replay (8x speed)
+                assert abs(ev.t - (T_REC + i * DT)) < 0.25, (kind, ev.t - T_REC)
+            cmd = next(e for e in evs if e.kind == "command")
+            assert cmd.t == T_REC + 1.0
+            # every line of the log: within the recording's 8 s, and shown with that clock
+            log = "\n".join(line.text for line in app.query_one("#events").lines)
+            assert len(evs) >= 6 and all(T_REC <= e.t <= T_REC + 8.5 for e in evs), [(e.kind, e.t - T_REC) for e in evs]
+            assert all(e.clock() in log for e in evs)
+            day = time.strftime("%H:%M:%S", time.localtime(T_REC))[:5]     # HH:MM of the recording
+            # the fault banner and the segment table's starts: the recorded clock too
+            board = _text(app, "#board")
+            assert f"FAULT TRACKING at {time.strftime('%H:%M:%S', time.localtime(T_REC + idx['fault'] * DT))}" \
+                in board or f"FAULT TRACKING at {time.strftime('%H:%M:%S', time.localtime(T_REC + idx['fault'] * DT + 0.25))}" in board
+            segs = _text(app, "#segments")
+            assert all(ln.split()[1].startswith(day) for ln in segs.split("\n")[1:] if ln.strip()), segs
+            # the footer: the replay's keys, not the board's
+            shown = {b.key for _, b, enabled, _ in app.screen.active_bindings.values() if b.show and enabled}
+            assert {"p", "left", "right", "left_square_bracket", "right_square_bracket", "q"} <= shown
+            assert not shown & {"a", "u", "r", "z", "k", "s", "g", "x", "w", "minus"}, shown
+            # a board key still answers, with the reason
+            await pilot.press("s")
+            assert "replay is read-only" in " ".join(app.session.desk.lines())
+            await pilot.press("q")
+    asyncio.run(main())
+
+
+def test_live_footer_keeps_the_board_keys():
+    async def main():
+        app = SupervisorApp(SyntheticBoard(stop_after_s=30.0))
+        async with app.run_test(size=(170, 52)) as pilot:
+            await pilot.pause(0.3)
+            shown = {b.key for _, b, enabled, _ in app.screen.active_bindings.values() if b.show and enabled}
+            assert {"a", "u", "s", "g", "x", "w"} <= shown and "p" not in shown
+            await pilot.press("q")
+    asyncio.run(main())
