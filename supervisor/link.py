@@ -124,7 +124,8 @@ class ReplayLink:
         self._body, self._events = split_events(body)     # the audit trail's events, by offset
         self._ev_next = 0
         self._released: list[dict] = []
-        self._ends, self._times = _segment_times(self._body, dt_s)
+        self._ends, self._times, self._idx = _segment_times(self._body, dt_s)
+        self._last_ip: tuple[int, float] | None = None     # (telemetry index, play time) last released
         self._anchors = self._time_anchors()
         self._pos = 0          # bytes released
         self._seg = 0
@@ -192,7 +193,10 @@ class ReplayLink:
                 t_rec = float(doc["t"])
             except (KeyError, TypeError, ValueError):
                 continue
-            seg = bisect.bisect_left(self._ends, off)
+            # the play time of the first sample after the event's place in the stream
+            seg = bisect.bisect_right(self._ends, off)
+            while seg < len(self._idx) and self._idx[seg] is None:
+                seg += 1
             play = self._times[seg] if seg < len(self._times) else (self._times[-1] if self._times else 0.0)
             out.append((play, t_rec))
         if not out:
@@ -204,6 +208,19 @@ class ReplayLink:
             out.append((0.0, start))
         return out
 
+    def _recorded_at(self, play: float) -> float:
+        plays = [a[0] for a in self._anchors]
+        p0, t0 = self._anchors[max(0, bisect.bisect_right(plays, play) - 1)]
+        return t0 + (play - p0)
+
+    def time_of_index(self, index: int) -> float:
+        """The recorded host time of sample `index` of what was just played (exact to the tick:
+        the last released telemetry index and its play time, then the board's time between)."""
+        ip = self._last_ip
+        if ip is None:
+            return self.recorded_time()
+        return self._recorded_at(ip[1] + (int(index) - ip[0]) * self.dt_s)
+
     def recorded_time(self) -> float:
         """The host wall clock (time.time()) of the recording at the play position: the last
         recorded event before it plus the board's time since (sample index x tick), so that a
@@ -212,10 +229,7 @@ class ReplayLink:
         10 ms of play time, times the speed)."""
         with self._lock:
             play = min(self._play_time(), self.duration_s)
-        plays = [a[0] for a in self._anchors]
-        i = max(0, bisect.bisect_right(plays, play) - 1)
-        p0, t0 = self._anchors[i]
-        return t0 + (play - p0)
+        return self._recorded_at(play)
 
     def take_seek(self) -> bool:
         with self._lock:
@@ -248,6 +262,10 @@ class ReplayLink:
                 self.finished = True
             return b""
         end = self._ends[seg - 1]
+        for k in range(seg - 1, self._seg - 1, -1):
+            if self._idx[k] is not None:
+                self._last_ip = (self._idx[k], self._times[k])
+                break
         out = self._body[self._pos:end]
         self._pos, self._seg = end, seg
         while self._ev_next < len(self._events) and self._events[self._ev_next][0] <= end:
@@ -267,13 +285,14 @@ class ReplayLink:
         pass
 
 
-def _segment_times(body: bytes, dt_s: float) -> tuple[list[int], list[float]]:
-    """End offset (after its delimiter) and play time of every delimited segment.
+def _segment_times(body: bytes, dt_s: float) -> tuple[list[int], list[float], list]:
+    """End offset (after its delimiter), play time and telemetry first index (None: no telemetry)
+    of every delimited segment.
 
     Times come from telemetry sample indices (peeked without a CRC check: the session's decoder
     does the checking); other frames play with the telemetry before them.
     """
-    ends, times = [], []
+    ends, times, idxs = [], [], []
     t, i0, start = 0.0, None, 0            # i0: the previous telemetry index
     tlm = protocol.BY_NAME["telemetry"].id
     while True:
@@ -282,8 +301,10 @@ def _segment_times(body: bytes, dt_s: float) -> tuple[list[int], list[float]]:
             if start < len(body):                 # a torn last frame: released last, never decoded
                 ends.append(len(body))
                 times.append(t)
-            return ends, times
+                idxs.append(None)
+            return ends, times, idxs
         raw = body[start:z]
+        seg_idx = None
         if raw:
             dec = protocol.cobs_decode(raw)
             if dec is not None and len(dec) >= protocol.HEADER_LEN + 4 and dec[1] == tlm:
@@ -291,7 +312,8 @@ def _segment_times(body: bytes, dt_s: float) -> tuple[list[int], list[float]]:
                 step = 0 if i0 is None else (idx - i0) * dt_s
                 if 0 <= step <= 5.0:               # a reset or a forged index rebases, never stalls
                     t += step
-                i0 = idx
+                i0 = seg_idx = idx
         ends.append(z + 1)
         times.append(t)
+        idxs.append(seg_idx)
         start = z + 1

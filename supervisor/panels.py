@@ -53,7 +53,8 @@ def link_text(s, now: float, paused: bool = False) -> Text:
     st = L.stats
     stale = is_stale(s)
     if not L.read_only:
-        board = health.board_rate_hz(s.board.decimation) if s.board.sample_index is not None else None
+        board = (health.board_rate_hz(s.board.decimation, time_rate=L.board_time_rate)
+                 if s.board.sample_index is not None else None)
         age = "-" if L.data_age_s is None else (f"{L.data_age_s * 1e3:.0f} ms" if L.data_age_s < 10
                                                  else f"{L.data_age_s:.0f} s")
         if stale:
@@ -69,9 +70,16 @@ def link_text(s, now: float, paused: bool = False) -> Text:
         t.append("frames/s       -   samples/s       -   (STALE)\n", style="grey50")
     else:
         t.append(f"frames/s {L.frames_per_s:7.1f}   samples/s {L.samples_per_s:7.0f}\n")
+    if not L.read_only and L.board_time_rate < 1.0 and not stale:
+        # an emulated board running at the rate its host sustains: slow, not failing
+        t.append(f"board clock {L.board_time_rate:.2f}x real time "
+                 f"({L.board_time_rate / health.DT_S:.0f} ticks/s): ages and rates judged on it\n", style="bold cyan")
     t.append(f"CRC errors {st.crc_errors}  seq gaps {st.seq_gaps}  samples lost {L.samples_lost}\n",
              style="yellow" if (st.crc_errors or st.seq_gaps or L.samples_lost) else "")
     t.append(f"truncated {st.truncated}  dup {st.duplicates}  garbage {st.garbage_bytes} B\n", style="dim")
+    if L.samples_before_connect or L.joined_mid_frame_bytes:
+        t.append(f"at connect: {L.samples_before_connect} samples of the board's backlog skipped, "
+                 f"{L.joined_mid_frame_bytes} B of a frame before the first delimiter (not losses)\n", style="dim")
     lat = "-" if L.last_ack_latency_s is None else f"{L.last_ack_latency_s * 1e3:.1f} ms"
     t.append(f"last ACK latency {lat}   losses {L.lost_count}  reconnects {L.reconnects}"
              + (f"  board restarts {L.board_restarts}" if L.board_restarts else "") + "\n")

@@ -49,6 +49,8 @@ class Session:
         self.events = (state.events if state is not None
                        else EventLog(clock=rec_clock) if rec_clock is not None else EventLog())
         self.state = state or TelemetryState(link.name, read_only=link.read_only, events=self.events, clock=clock)
+        if rec_clock is not None and hasattr(link, "time_of_index"):
+            self.state.index_clock = link.time_of_index      # each event at its own sample's recorded time
         self.desk = desk or CommandDesk()
         if self.desk.on_change is None:
             self.desk.on_change = self._command_changed
@@ -111,6 +113,7 @@ class Session:
             return False
         self._past = _add_stats(self._past, self.decoder.stats)
         self.decoder = BulkDecoder()
+        self._joined = False                      # the first frame delimiter of this connection not yet seen
         self.state.reset_stream()
         st = self.state.link
         now = self.clock()
@@ -190,6 +193,15 @@ class Session:
         with self._rec_lock:
             if self.recorder is not None:
                 self.recorder.write(data)
+        if not getattr(self, "_joined", True):
+            # a connection joins the stream wherever it is: the bytes before its first delimiter
+            # are the end of a frame sent before it, not garbage on the link
+            z = data.find(b"\x00")
+            skip = len(data) if z < 0 else z
+            if skip:
+                self.state.set_link(joined_mid_frame_bytes=self.state.link.joined_mid_frame_bytes + skip)
+            data = data[skip:]
+            self._joined = z >= 0
         tlm = []
         for fr in self.decoder.feed(data):
             name = fr.msg.name

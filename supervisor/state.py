@@ -88,12 +88,17 @@ class LinkInfo:
     frames_per_s: float = 0.0
     samples_per_s: float = 0.0
     samples_lost: int = 0                # by sample-index gaps
+    samples_before_connect: int = 0      # gaps before this connection's first PONG: the board's backlog
+    joined_mid_frame_bytes: int = 0      # a connection's bytes before its first frame delimiter
     last_rx: float | None = None
     stats: protocol.DecoderStats = field(default_factory=protocol.DecoderStats)
     last_ack_latency_s: float | None = None
     recording: str | None = None
     connected_since: float | None = None     # host monotonic time of this connection
     data_age_s: float | None = None          # age of the newest sample (supervisor.health)
+    board_time_rate: float = 1.0             # board seconds per host second (health.LinkClock.rate)
+    clock_settled: bool = False              # that rate is known (health.LinkClock.settled)
+    received_share: float | None = None      # of the samples the board made in the last window, received
     board_restarts: int = 0                  # sample index went back: the board was reset
     last_pong: float | None = None
     replay_pos_s: float | None = None        # replay: position, length, speed, paused
@@ -143,7 +148,10 @@ class TelemetryState:
         self._n = 0                       # samples written in total
         self.cycles = CycleTracker()
         self._next_index: int | None = None
+        self._live = False                       # a PONG of this connection has come back
+        self.index_clock = None                  # sample index -> host time (a replay's recorded time)
         self._rate_t0 = time.monotonic()
+        self._rate_idx0: int | None = None       # the board's index at the rate window's start
         self._rate_frames = 0
         self._rate_samples = 0
         self._frames_prev = 0
@@ -182,7 +190,12 @@ class TelemetryState:
                     self._board_restarted(first, self._next_index is None)
                     recs_l, idx_l, gaps, heads, n_tot = [], [], [], [], 0
                 if self._next_index is not None and first > self._next_index:
-                    self.link.samples_lost += (first - self._next_index) // dec
+                    # before this connection's first PONG the stream may still be the board's
+                    # backlog from before the connection (a pty's buffer): its gap is not the link's
+                    if self._live:
+                        self.link.samples_lost += (first - self._next_index) // dec
+                    else:
+                        self.link.samples_before_connect += (first - self._next_index) // dec
                     gaps.append((n_tot, self._next_index))       # a NaN marks the gap in the plots
                 recs = records_array(fr)
                 n = recs.size
@@ -283,20 +296,20 @@ class TelemetryState:
             sel, psel = rec["select"], p["select"]
             if (sel != 0) != (psel != 0):
                 self.events.add("select", "automatic selection on" if sel else "manual selection (auto off)",
-                                index=i, select=sel)
+                                index=i, t=self._t(i), select=sel)
             if rec["controller"] != p["controller"]:
                 self.switches.append((i, rec["controller"]))
                 why = f" ({select_text(sel)})" if sel else ""
-                self.events.add("switch", f"controller #{p['controller']} -> #{rec['controller']}{why}", index=i,
+                self.events.add("switch", f"controller #{p['controller']} -> #{rec['controller']}{why}", index=i, t=self._t(i),
                                 controller=rec["controller"], previous=p["controller"], select=sel)
             st, pst = state_of_status(rec["status"]), state_of_status(p["status"])
             if st != pst:
-                self.events.add("state", f"state {pst} -> {st}", index=i, state=st)
+                self.events.add("state", f"state {pst} -> {st}", index=i, t=self._t(i), state=st)
             new = rec["faults"] & ~p["faults"]
             if new:
                 self._fault(i, rec, v, new)
             elif p["faults"] and not rec["faults"]:
-                self.events.add("fault", f"faults cleared ({' '.join(fault_names(p['faults']))})", index=i)
+                self.events.add("fault", f"faults cleared ({' '.join(fault_names(p['faults']))})", index=i, t=self._t(i))
                 self.fault = None
         self._prev = _row(recs, recs.size - 1)
 
@@ -304,10 +317,17 @@ class TelemetryState:
         first = v.get("first_fault", 0) or new_bits
         name = FAULT_NAMES.get(first) or " ".join(fault_names(new_bits))
         value = {"err_m": rec["err_m"], "ref_m": rec["ref_m"], "v3m_m": rec["v3m_m"], "pos_counts": rec["pos_counts"]}
+        t = self._t(i)
         if self.fault is None:
-            self.fault = {"name": name, "bits": rec["faults"], "index": i, "t": self.events.clock(), **value}
+            self.fault = {"name": name, "bits": rec["faults"], "index": i,
+                          "t": self.events.clock() if t is None else t, **value}
         self.events.add("fault", f"fault latched: {' '.join(fault_names(new_bits))}"
-                                 + (f" (first {name})" if first else ""), "error", i, bits=new_bits, first=name, **value)
+                                 + (f" (first {name})" if first else ""), "error", i, t=t, bits=new_bits, first=name, **value)
+
+    def _t(self, index: int) -> float | None:
+        """The host time of a sample where the source knows it (a replay: ReplayLink.time_of_index),
+        else None (the event log's clock, now)."""
+        return None if self.index_clock is None else self.index_clock(index)
 
     def _push(self, ia, ra, ea) -> None:
         n = ia.size
@@ -326,6 +346,7 @@ class TelemetryState:
         with self.lock:
             if t_ping_sent is not None:
                 self.link_clock.on_pong(t_ping_sent, now, values["sample_index"])
+                self._live = True
             self.link.last_pong = now
             b = self.board
             b.n_controllers, b.suite_hash32 = values["n_controllers"], values["suite_hash"]
@@ -350,6 +371,12 @@ class TelemetryState:
             if dt >= 0.5:
                 self.link.frames_per_s = (stats.frames - self._frames_prev) / dt
                 self.link.samples_per_s = self._rate_samples / dt
+                # of what the board made meanwhile (its index's advance), the share that arrived: a
+                # measure of the link alone, whatever the board's clock rate or this host's load
+                idx, dec = self.board.sample_index, max(self.board.decimation, 1)
+                if idx is not None and self._rate_idx0 is not None and idx > self._rate_idx0:
+                    self.link.received_share = min(1.0, self._rate_samples / ((idx - self._rate_idx0) / dec))
+                self._rate_idx0 = idx
                 self._frames_prev, self._rate_samples, self._rate_t0 = stats.frames, 0, now
 
     def reset_stream(self) -> None:
@@ -357,6 +384,9 @@ class TelemetryState:
         and the clock offset (a restart is recognised by the index going back: _last_seen)."""
         with self.lock:
             self._next_index = None
+            self._live = False
+            self._rate_idx0 = None
+            self.link.received_share = None
             self.link_clock.reset()
             self._rate_samples, self._rate_t0 = 0, self.now()
             self.link.samples_per_s = 0.0
@@ -370,7 +400,11 @@ class TelemetryState:
             c = self.cycles
             link = replace(self.link, stats=replace(self.link.stats))
             if not link.read_only:
-                link.data_age_s = self.link_clock.age(self.now())
+                # no age before the board's clock rate is known (the first RATE_SPAN_S of PONGs): a
+                # board slower than real time would look late by the difference
+                settled = self.link_clock.settled()
+                link.data_age_s = self.link_clock.age(self.now()) if settled else None
+                link.board_time_rate, link.clock_settled = self.link_clock.rate(), settled
             return Snapshot(replace(self.board), link,
                             idx, r, r - e, e, dict(c.figures) if c.figures else None, c.n,
                             c.current(), None if c.last_whole is None else c.last_whole.copy(),

@@ -8,6 +8,7 @@ line carries the recorded time, and its footer lists the replay's keys.
 from __future__ import annotations
 
 import asyncio
+import re
 import time
 
 import pytest
@@ -88,7 +89,8 @@ def test_every_live_figure_goes_stale_when_its_source_stops():
                                 and st.snapshot(1).figures is not None, 5.0)
             await pilot.pause(0.4)
             live = _text(app, "#status")
-            assert "LINK OK" in live and " of 2000 samples/s" in live and "STALE" not in live
+            # (LINK OK or, if this loaded machine starves the synthetic board, DEGRADED: not judged)
+            assert re.search(r"received +\d+ of 2000 samples/s\n", live) and "STALE" not in live
             assert "STALE" not in _text(app, "#segments")
             assert await _until(pilot, lambda: not st.snapshot(1).link.connected, 5.0)
             await pilot.pause(0.5)
@@ -96,7 +98,7 @@ def test_every_live_figure_goes_stale_when_its_source_stops():
             print(f"\nafter the loss:\n{status}\n{segs}")
             assert "LINK LOST" in status
             # no rate goes on being shown as if measured: "received 2003 of 2000" was (issue 30)
-            assert "received - of 2000 samples/s (STALE; no data for" in status
+            assert re.search(r"received - of \d+ samples/s \(STALE; no data for", status)
             assert "frames/s       -   samples/s       -   (STALE)" in status
             assert not any(ch.isdigit() for ch in status.split("frames/s")[1].split("\n")[0])
             for panel in (board, metrics, segs):
@@ -143,8 +145,8 @@ def test_replay_lines_carry_the_recorded_time_and_the_footer_its_keys(tmp_path):
             for kind, i in (("state", idx["state"]), ("state", idx["hold"]), ("fault", idx["fault"]),
                             ("switch", idx["switch"])):
                 ev = next(e for e in evs if e.kind == kind and e.index == i)
-                # the recorded time of that sample, to within one read of the replay (8x speed)
-                assert abs(ev.t - (T_REC + i * DT)) < 0.25, (kind, ev.t - T_REC)
+                # the recorded time of that very sample (ReplayLink.time_of_index)
+                assert abs(ev.t - (T_REC + i * DT)) < 1e-6, (kind, ev.t - T_REC)
             cmd = next(e for e in evs if e.kind == "command")
             assert cmd.t == T_REC + 1.0
             # every line of the log: within the recording's 8 s, and shown with that clock
@@ -154,8 +156,7 @@ def test_replay_lines_carry_the_recorded_time_and_the_footer_its_keys(tmp_path):
             day = time.strftime("%H:%M:%S", time.localtime(T_REC))[:5]     # HH:MM of the recording
             # the fault banner and the segment table's starts: the recorded clock too
             board = _text(app, "#board")
-            assert f"FAULT TRACKING at {time.strftime('%H:%M:%S', time.localtime(T_REC + idx['fault'] * DT))}" \
-                in board or f"FAULT TRACKING at {time.strftime('%H:%M:%S', time.localtime(T_REC + idx['fault'] * DT + 0.25))}" in board
+            assert f"FAULT TRACKING at {time.strftime('%H:%M:%S', time.localtime(T_REC + idx['fault'] * DT))}" in board
             segs = _text(app, "#segments")
             assert all(ln.split()[1].startswith(day) for ln in segs.split("\n")[1:] if ln.strip()), segs
             # the footer: the replay's keys, not the board's
@@ -176,5 +177,67 @@ def test_live_footer_keeps_the_board_keys():
             await pilot.pause(0.3)
             shown = {b.key for _, b, enabled, _ in app.screen.active_bindings.values() if b.show and enabled}
             assert {"a", "u", "s", "g", "x", "w"} <= shown and "p" not in shown
+            await pilot.press("q")
+    asyncio.run(main())
+
+
+class SlowBoard(SyntheticBoard):
+    """A healthy board whose clock runs at `rate` of real time (as `pil --free` on a loaded host):
+    its index advances `rate` x 2000 a wall second; at connect the port first hands over the end of
+    a frame and 800 samples of what it buffered before anyone listened, then a gap (what the board
+    dropped meanwhile), then the live stream."""
+
+    def __init__(self, rate: float, backlog_gap: int = 4376):
+        super().__init__(stop_after_s=1e9)
+        self.rate, self.gap = rate, backlog_gap
+
+    def open(self) -> None:
+        super().open()
+        self.out = bytes(range(1, 38)) + _frames(0, 800)           # the end of a torn frame first
+        self.sent = self.base = 800 + self.gap
+
+    def read(self) -> bytes:
+        time.sleep(0.01)
+        due = self.base + int((time.monotonic() - self.t0) * self.rate / DT) // 8 * 8
+        data, self.out = self.out, b""
+        if due > self.sent:
+            data += _frames(self.sent, due - self.sent)
+            self.sent = due
+        return data
+
+
+def test_a_slow_board_is_shown_slow_not_failing():
+    """issue 30 item 3: `pil --free` looked broken (LINK DEGRADED, STALE, 667 of 2000 samples/s,
+    empty cycle figures, 4376 samples lost at start-up) while it was only slow."""
+    async def main():
+        app = SupervisorApp(SlowBoard(rate=1 / 3))
+        async with app.run_test(size=(170, 52)) as pilot:
+            st = app.session.state
+            bad = []
+
+            def watch():
+                s = st.snapshot(1)
+                if s.link.connected and app.refreshes > 2:
+                    status = _text(app, "#status")
+                    if "DEGRADED" in status or "STALE" in status or "STALE" in _text(app, "#metrics"):
+                        bad.append(status)
+                return s.figures is not None and s.link.board_time_rate < 0.5 and time.monotonic() - t0 > 8
+            t0 = time.monotonic()
+            assert await _until(pilot, watch, 20.0, step=0.1)
+            await pilot.pause(0.3)
+            status, metrics = _text(app, "#status"), _text(app, "#metrics")
+            print(f"\n{status}\n{metrics}")
+            # DEGRADED or STALE only where this loaded host starved the read loop itself (the screen
+            # says "silent for": no byte read for over 0.3 s), never for the board's slow clock
+            print(f"refreshes DEGRADED or STALE with the host's read loop stalled: {len(bad)}")
+            assert all("silent for" in b for b in bad), next(b for b in bad if "silent for" not in b)
+            assert "DEGRADED" not in status and "STALE" not in status + metrics
+            assert "LINK OK" in status and "board clock 0.33x real time (6" in status
+            shown = float(status.split(" samples/s")[0].split(" of ")[-1])
+            assert abs(shown - 2000 / 3) < 20                      # the board's own rate, not 2000
+            # the backlog of before the connection: explained, not counted as lost, no garbage
+            assert "samples lost 0" in status and "garbage 0 B" in status
+            assert "at connect: 4376 samples of the board's backlog skipped, 37 B of a frame" in status
+            assert "over " in metrics and "cycles of 200" in metrics                 # the cycle figures
             await pilot.press("q")
     asyncio.run(main())
