@@ -186,9 +186,13 @@ def test_soft_limit_on_position():
     t0 = DWELL
     push = lambda k, v: v + max(0.0, 0.046 - abs(k - t0 - 2300) * 2e-5)    # a load comes and goes  # noqa: E731
     loose = (("max_tracking_error_m", 0.05), ("sat_fault_ms", 0.0))
-    rec = run(_fw(config=loose), t0 + 8000, actuator=push)
+    # (long enough for the closed-loop hold to ramp back from 23 mm at the stop rate, 9200 ticks:
+    # before issue 30's stop fix a spurious ENCODER_JUMP, from the feedforward ringing at the stop,
+    # made it an open-loop hold that got there sooner)
+    rec = run(_fw(config=loose), t0 + 13000, actuator=push)
     k = int(np.argmax(rec["faults"] != 0))
     assert rec["first"][k] == F["SOFT_LIMIT"]
+    assert np.all(rec["faults"][k:] == F["SOFT_LIMIT"])                 # and no sensor fault after it
     assert SOFT < rec["y"][k] < SOFT + 1e-4
     assert rec["r"][k] == pytest.approx(SOFT - STOP_STEP, abs=1e-12)   # the hold starts at the limit
     only = int(np.argmax(rec["faults"][k:] != F["SOFT_LIMIT"])) or len(rec["r"]) - k

@@ -45,15 +45,17 @@ STOPS = 10
 board = realtime_board(controllers=("A", "B", "C", "D", "E", "F"))
 
 
-async def _command(pilot, app, act, timeout=5.0):
-    """Run an operator action; wait for its acknowledgement; the Command."""
+async def _command(pilot, app, act, timeout=5.0, done=None):
+    """Run an operator action; wait for its acknowledgement; the Command.  `done`: the REJECTED
+    reason that says an earlier transmission of the same command was applied (a retry after a
+    slow ACK on this loaded machine: the board took the first one, the retry finds it done)."""
     desk = app.session.desk
     before = desk.log[-1] if desk.log else None
     act()
     assert await _until(pilot, lambda: desk.log and desk.log[-1] is not before, 2.0)
     c = desk.log[-1]
     assert await _until(pilot, lambda: c.status != "pending", timeout), c.line()
-    assert c.status in ("accepted", "deferred"), c.line()
+    assert c.status in ("accepted", "deferred") or (done and c.status == "rejected" and c.reason == done), c.line()
     return c
 
 
@@ -83,10 +85,10 @@ async def _drive(board, record_dir) -> list:
         await pilot.pause(3.0)
         hold = pr.STATUS_BITS["HOLDING"]
         for _ in range(STOPS):
-            c = await _command(pilot, app, app.action_stop)
+            c = await _command(pilot, app, app.action_stop, done="already stopped")
             assert await _until(pilot, lambda: st.snapshot(1).board.status & hold, 10.0)
             await pilot.pause(0.2)
-            await _command(pilot, app, app.action_resume)
+            await _command(pilot, app, app.action_resume, done="already tracking")
             await pilot.pause(0.8 / 0.5 + 0.6)              # the resume ramp to 0.8, then 6 revolutions
             steps.append((0.8, None, "stop", c.applied_index))
         await pilot.press("w")
