@@ -25,7 +25,7 @@ import time
 import numpy as np
 import pytest
 
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 from supervisor.app import SupervisorApp
 from supervisor.decode import records_array
 from supervisor.link import SerialLink

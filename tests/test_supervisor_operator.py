@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 from supervisor.app import SupervisorApp
 from supervisor.link import LinkDown, ReplayLink
 from supervisor.recording import Recorder
