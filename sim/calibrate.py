@@ -251,6 +251,17 @@ def rig_toml(cal: Calibration, frf_name: str, frf_digest: str, date: str) -> str
             source = "default for rig files without this entry (sim.rigparams.ADDED_DEFAULTS)"
         v = int(value) if unit == "1" and value == int(value) and key in ("substeps", "scheme") else repr(float(value))
         lines.append(f"{key} = {{ value = {v}, unit = {_toml_str(unit)}, source = {_toml_str(source)} }}")
+    # other tables of the start file (e.g. [conditions]) are copied as they are
+    sections = {s for s, *_ in PARAMETERS}
+    for sec, table in doc.items():
+        if isinstance(table, dict) and sec not in sections:
+            lines += ["", f"[{sec}]"]
+            for key, entry in table.items():
+                if isinstance(entry, dict):
+                    body = ", ".join(f"{k} = {_toml_str(v) if isinstance(v, str) else repr(v)}" for k, v in entry.items())
+                    lines.append(f"{key} = {{ {body} }}")
+                else:
+                    lines.append(f"{key} = {_toml_str(entry) if isinstance(entry, str) else repr(entry)}")
     return "\n".join(lines) + "\n"
 
 

@@ -100,6 +100,8 @@ def test_written_rig_loads_with_calibrated_sources(tmp_path):
     text = path.read_text()
     assert "calibrated from frf.csv (sha256 0123456789ab, 2026-12-18): 11 +- 0.05 kg" in text
     assert "paper Sec. II: 18.6 MPa" in text                 # the other entries keep their sources
+    import tomllib
+    assert tomllib.loads(text).get("conditions") == tomllib.loads(start.path.read_text()).get("conditions")
 
 
 def test_interrupted_write_leaves_nothing(tmp_path, monkeypatch):
