@@ -44,8 +44,13 @@ class Session:
                  clock=time.monotonic):
         self.link = link
         self.clock = clock
-        self.events = state.events if state is not None else EventLog()
+        # a replay's lines carry the recorded time (ReplayLink.recorded_time), a live one the host's
+        rec_clock = getattr(link, "recorded_time", None) if link.read_only else None
+        self.events = (state.events if state is not None
+                       else EventLog(clock=rec_clock) if rec_clock is not None else EventLog())
         self.state = state or TelemetryState(link.name, read_only=link.read_only, events=self.events, clock=clock)
+        if rec_clock is not None and hasattr(link, "time_of_index"):
+            self.state.index_clock = link.time_of_index      # each event at its own sample's recorded time
         self.desk = desk or CommandDesk()
         if self.desk.on_change is None:
             self.desk.on_change = self._command_changed
@@ -108,6 +113,7 @@ class Session:
             return False
         self._past = _add_stats(self._past, self.decoder.stats)
         self.decoder = BulkDecoder()
+        self._joined = False                      # the first frame delimiter of this connection not yet seen
         self.state.reset_stream()
         st = self.state.link
         now = self.clock()
@@ -126,7 +132,9 @@ class Session:
     def _lost(self, why: str) -> None:
         self.link.close()
         self._lost_at = self.clock()
-        self.state.set_link(connected=False, message=f"LINK LOST: {why}", lost_count=self.state.link.lost_count + 1)
+        # the rates were of the data that stopped: not carried on as if still measured
+        self.state.set_link(connected=False, message=f"LINK LOST: {why}", lost_count=self.state.link.lost_count + 1,
+                            frames_per_s=0.0, samples_per_s=0.0)
         self.events.add("link", f"link lost: {why}", "error", self.state.board.sample_index)
 
     def _serve(self, stop: threading.Event) -> None:
@@ -185,6 +193,15 @@ class Session:
         with self._rec_lock:
             if self.recorder is not None:
                 self.recorder.write(data)
+        if not getattr(self, "_joined", True):
+            # a connection joins the stream wherever it is: the bytes before its first delimiter
+            # are the end of a frame sent before it, not garbage on the link
+            z = data.find(b"\x00")
+            skip = len(data) if z < 0 else z
+            if skip:
+                self.state.set_link(joined_mid_frame_bytes=self.state.link.joined_mid_frame_bytes + skip)
+            data = data[skip:]
+            self._joined = z >= 0
         tlm = []
         for fr in self.decoder.feed(data):
             name = fr.msg.name
