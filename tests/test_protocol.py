@@ -1,5 +1,6 @@
 """Protocol: framing, CRC, round trips, and a decoder that resynchronises after any damage."""
 import struct
+from dataclasses import replace
 
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -17,13 +18,42 @@ def test_crc_check_value_and_cobs():
 
 
 def test_layout_hash_and_crc_extra_are_stable_and_distinct():
-    extras = {m.name: m.crc_extra for m in pr.MESSAGES}
     assert len(pr.BY_ID) == len(pr.MESSAGES)
     assert 0 <= pr.LAYOUT_HASH < 2 ** 32
-    # a changed layout changes the extra byte (the point of CRC_EXTRA)
+    assert all(0 <= m.crc_extra < 256 for m in pr.MESSAGES)
+
+
+def _misreadable_variants(m):
+    """Layouts a peer could hold that decode this message's bytes without a length error: one
+    field retyped to another of the same size (f32/u32/i32), or two neighbouring fields of the
+    same size swapped, in the fixed part or in the repeated record."""
+    same_size = {"u32": ("i32", "f32"), "i32": ("u32", "f32"), "f32": ("u32", "i32")}
+    for group in ("fields", "record"):
+        fs = getattr(m, group)
+        for i, f in enumerate(fs):
+            for t in same_size.get(f.type, ()):
+                yield f"{group} {f.name} as {t}", replace(m, **{group: fs[:i] + (replace(f, type=t),) + fs[i + 1:]})
+            if i + 1 < len(fs) and fs[i + 1].size == f.size:
+                swapped = fs[:i] + (fs[i + 1], f) + fs[i + 2:]
+                yield f"{group} {f.name}<->{fs[i + 1].name}", replace(m, **{group: swapped})
+
+
+def test_crc_extra_changes_with_the_layout_and_fails_the_crc():
+    # a peer whose table differs from ours in a way the bytes cannot show (same sizes) must get
+    # another CRC_EXTRA byte, so that its frames fail the CRC instead of being misdecoded
+    variants = [(m, label, v) for m in pr.MESSAGES for label, v in _misreadable_variants(m)]
+    assert len(variants) >= 30
+    same = [f"{m.name}: {label}" for m, label, v in variants if v.crc_extra == m.crc_extra]
+    assert not same, f"CRC_EXTRA unchanged by a layout change: {same}"
+    # end to end: a set_cam_scale frame from a peer that holds `scale` as u32 is a CRC error here
     m = pr.BY_NAME["set_cam_scale"]
-    changed = pr.Message(m.id, m.name, m.sender, m.doc, fields=(pr.Field("scale", "u32"),))
-    assert changed.crc_extra != extras["set_cam_scale"] or changed.layout() != m.layout()
+    peer = replace(m, fields=tuple(replace(f, type="u32") if f.name == "scale" else f for f in m.fields))
+    frame = pr.encode_frame(m.id, 1, struct.pack(peer.fmt, 1065353216), crc_extra=peer.crc_extra)
+    dec = pr.FrameDecoder(sender="host")
+    assert dec.feed(frame) == [] and dec.stats.crc_errors == 1
+    # ... and the same bytes with our own extra byte decode (the payload itself is valid)
+    (ok,) = pr.FrameDecoder(sender="host").feed(pr.encode_frame(m.id, 1, struct.pack(peer.fmt, 1065353216)))
+    assert ok.values["scale"] == 1.0
 
 
 def _records(n):
