@@ -23,18 +23,15 @@ speed, one point a tick, as the reference does.  With all this the two engines g
 numbers (bit for bit on every Table III case of the default suite, seed 0).  The time goes
 into the rig model (about 97 %: ten RK4 sub-steps a tick), not into the firmware.
 
-Built libraries are cached in build/emu/<hash>/ (hash of suite, cam table, configuration,
-target and every source that goes into the build); each Emulator loads a private copy, since the
-firmware's and this loop's state are static.
+Built libraries are artefacts of the store (generator.core.store, kind "emu": keyed by the
+firmware model, configuration, target and the source digest of every module and C file that goes
+into the build); each Emulator loads a private copy, since the firmware's and this loop's state
+are static.
 """
 from __future__ import annotations
 
 import functools
-import hashlib
 import json
-import os
-import shutil
-import tempfile
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -53,13 +50,6 @@ EMU_WARN = ["-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-Wpedantic", "-Werr
 DIVERGENCE_M = 0.02                 # sim.closedloop.run_loop's default bound
 MASTER_COUNTS_PER_TICK = 64         # master_cpr = 64 N: 12800 at 600 r/min, the board's encoder
 REASONS = {1: "|error| > 20 mm", 2: "end stop hit", 3: "|error| > 20 mm"}
-
-
-def _build_root() -> Path:
-    env = os.environ.get("HYDRACAM_CACHE")
-    root = Path(env) / "emu" if env else PROJECT / "build" / "emu"
-    root.mkdir(parents=True, exist_ok=True)
-    return root
 
 
 def batch_config(encoder_m_per_count: float, n_per_rev: int, scale: float) -> dict:
@@ -112,59 +102,44 @@ def realtime_config(encoder_m_per_count: float, n_per_rev: int, scale: float = 1
             "master_cpr": MASTER_COUNTS_PER_TICK * int(n_per_rev), "init_scale": float(scale)}
 
 
-def _source_digest(h) -> None:
-    from generator.codegen import render as firmware
-    for p in sorted(q for q in firmware.TEMPLATE_DIR.iterdir() if q.is_file()):   # templates and plain C
-        h.update(p.name.encode() + b"\0" + p.read_bytes())
-    for name in EMU_C + EMU_H:
-        h.update(name.encode() + b"\0" + (CSRC / name).read_bytes())
-    for p in sorted((PROJECT / "generator" / "codegen").glob("*.py")):
-        h.update(p.read_bytes())
-
-
 def library_key(model: dict, target: str, config: dict) -> str:
-    h = hashlib.sha256()
-    h.update(json.dumps(model, sort_keys=True).encode())
-    h.update(json.dumps({"target": target, "config": config}, sort_keys=True).encode())
-    _source_digest(h)
-    return h.hexdigest()[:16]
+    """Store key of an emulator library: the firmware model, target and configuration, and the
+    source digest of the code that renders and compiles it (templates, rig and loop C included)."""
+    from generator.core import store
+    return store.digest("emu-library", model, {"target": target, "config": config},
+                        store.source_digest("sim.emulator"))
 
 
 @lru_cache(maxsize=32)
 def _built(key: str) -> Path | None:
-    lib = _build_root() / key / "libhc_emu.so"
-    return lib if lib.exists() else None
+    from generator.core import store
+    hit = store.lookup("emu", key)
+    return hit.path / "libhc_emu.so" if hit is not None else None
 
 
 def build_library(model: dict, config: dict, target: str = "host") -> Path:
     """Render `target` and compile firmware core + rig + emulator HAL into one shared object.
 
-    Cached by library_key; written to a temporary directory and renamed into place, so a
-    parallel build never loads a half-written library."""
+    An artefact of the store (generator.core.store, kind "emu", keyed by library_key): made once,
+    published atomically, so a parallel build never loads a half-written library."""
     from generator.codegen import render as firmware, toolchain
+    from generator.core import store
     if target not in ("host", "generic-f32"):
         raise InputError(f"the emulator runs host or generic-f32 builds, not {target!r}")
     key = library_key(model, target, config)
     hit = _built(key)
-    if hit is not None:
+    if hit is not None and hit.exists():
         return hit
-    root = _build_root()
-    final = root / key
-    tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{key}-"))
-    try:
+
+    def build(tmp: Path) -> None:
         firmware.render(model, target, tmp, config)
         jobs = toolchain.firmware_jobs(tmp, firmware.CORE_C) + [(CSRC / f, EMU_WARN) for f in EMU_C]
         toolchain.compile_shared(jobs, tmp / "libhc_emu.so", cc=compiler(), includes=(tmp, CSRC))
         (tmp / "model.json").write_text(json.dumps(model, sort_keys=True))
-        try:
-            os.rename(tmp, final)
-        except OSError:                       # built meanwhile by another process: use theirs
-            shutil.rmtree(tmp, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    entry = store.make("emu", key, build, {"target": target, "config": config,
+                                            "suite_hash": model.get("suite_hash")})
     _built.cache_clear()
-    return final / "libhc_emu.so"
+    return entry.path / "libhc_emu.so"
 
 
 def _cdef(tree: Path) -> str:

@@ -1,16 +1,14 @@
 """Build the rig's C core once per source version and load it with cffi (ABI mode).
 
-The shared object is cached under build/native/ (or ~/.cache/hydracam when the package is not
-in a writable checkout), keyed by a hash of the sources and flags, and written atomically so that
-parallel workers never load a half-written file.
+The shared object is an artefact of the store (generator.core.store, kind "native"), keyed by a
+hash of the sources, headers, flags and compiler, and published atomically so that parallel
+workers never load a half-written file.
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import subprocess
-import tempfile
 from functools import lru_cache
 from pathlib import Path
 
@@ -23,20 +21,6 @@ CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror"]
 
 class NativeBuildError(NumericalError):
     """The C compiler is missing or rejected the rig sources."""
-
-
-def _cache_dir() -> Path:
-    env = os.environ.get("HYDRACAM_CACHE")
-    if env:
-        return Path(env)
-    project_build = Path(__file__).resolve().parents[1] / "build" / "native"
-    try:
-        project_build.mkdir(parents=True, exist_ok=True)
-        if os.access(project_build, os.W_OK):
-            return project_build
-    except OSError:
-        pass
-    return Path.home() / ".cache" / "hydracam"
 
 
 def header_cdef(header: Path) -> str:
@@ -54,28 +38,19 @@ def compiler() -> str:
 
 
 def build_shared(sources: list[Path], name: str, extra_flags: list[str] | None = None) -> Path:
-    """Compile sources into a cached shared object and return its path."""
+    """Compile sources into a shared object of the store and return its path."""
+    from generator.core import store
     flags = CFLAGS + (extra_flags or [])
-    digest = hashlib.sha256()
-    for src in sources:
-        digest.update(src.read_bytes())
-    for hdr in sorted(CSRC.glob("*.h")):
-        digest.update(hdr.read_bytes())
-    digest.update(" ".join(flags).encode())
-    out_dir = _cache_dir()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    target = out_dir / f"lib{name}-{digest.hexdigest()[:12]}.so"
-    if target.exists():
-        return target
-    fd, tmp = tempfile.mkstemp(dir=out_dir, suffix=".so.tmp")
-    os.close(fd)
-    cmd = [compiler(), *flags, "-I", str(CSRC), *map(str, sources), "-o", tmp, "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        os.unlink(tmp)
-        raise NativeBuildError(f"compiling {name} failed:\n{proc.stderr.strip()}")
-    os.replace(tmp, target)
-    return target
+    cc = compiler()
+    files = [*sources, *sorted(CSRC.glob("*.h"))]
+    key = store.digest("native", name, cc, flags, [p.name for p in files], *[p.read_bytes() for p in files])
+
+    def build(tmp: Path) -> None:
+        cmd = [cc, *flags, "-I", str(CSRC), *map(str, sources), "-o", str(tmp / f"lib{name}.so"), "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise NativeBuildError(f"compiling {name} failed:\n{proc.stderr.strip()}")
+    return store.make("native", key, build, {"name": name, "flags": flags}).path / f"lib{name}.so"
 
 
 @lru_cache(maxsize=1)

@@ -33,8 +33,6 @@ next step and not done (README "Known gaps").
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import json
 import math
 import os
 import select
@@ -86,42 +84,20 @@ def instructions(step_counts, shift: int = ICOUNT_SHIFT):
 
 
 # --- the image --------------------------------------------------------------------------------
-def _build_root() -> Path:
-    env = os.environ.get("HYDRACAM_CACHE")
-    root = Path(env) / "pil" if env else PROJECT / "build" / "pil"
-    root.mkdir(parents=True, exist_ok=True)
-    return root
-
-
 def build_image(model: dict, config: dict | None = None) -> Path:
-    """Render the cortex-m4f-qemu tree and `make hc.elf` (cached by model, config and sources)."""
-    from generator.codegen import render as firmware
+    """Render the cortex-m4f-qemu tree and `make hc.elf`: an artefact of the store (kind "pil",
+    keyed by model, config and the source digest of the generator and templates)."""
+    from generator.codegen import render as firmware, toolchain
+    from generator.core import store
     why = missing_tools()
     if why:
         raise NumericalError(f"cannot build the QEMU image: {why}")
-    h = hashlib.sha256(json.dumps({"model": model, "config": config or {}}, sort_keys=True).encode())
-    for p in sorted(q for q in firmware.TEMPLATE_DIR.iterdir() if q.is_file()):   # templates and plain C
-        h.update(p.name.encode() + b"\0" + p.read_bytes())
-    for p in sorted((PROJECT / "generator" / "codegen").glob("*.py")):
-        h.update(p.name.encode() + b"\0" + p.read_bytes())
-    final = _build_root() / h.hexdigest()[:16]
-    if (final / "hc.elf").exists():
-        return final / "hc.elf"
-    tmp = Path(tempfile.mkdtemp(dir=_build_root(), prefix=".build-"))
-    try:
+    key = store.digest("pil-image", model, config or {}, store.source_digest("generator.codegen.render"))
+
+    def build(tmp: Path) -> None:
         firmware.render(model, TARGET, tmp, config)
-        proc = subprocess.run(["make", "-s", "-C", str(tmp), "hc.elf"], capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise firmware.FirmwareBuildError(f"building the {TARGET} image failed:\n"
-                                              f"{(proc.stdout + proc.stderr).strip()}")
-        try:
-            os.rename(tmp, final)
-        except OSError:
-            shutil.rmtree(tmp, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return final / "hc.elf"
+        toolchain.make(tmp, ["hc.elf"], what=f"the {TARGET} image")
+    return store.make("pil", key, build, {"config": config or {}, "suite_hash": model.get("suite_hash")}).path / "hc.elf"
 
 
 def _die_with_parent() -> None:                       # runs in the child before exec
@@ -603,12 +579,8 @@ def host_replay(res: dict, target: str = "host") -> np.ndarray:
     """The host build (`host`: double, or `generic-f32`: float32) fed the very inputs the target
     saw, with the same commands at the same ticks: its DAC command per sample (for
     max |u_target - u_host|, and the bit-for-bit check against the float32 build)."""
-    from generator.codegen import render as firmware
-    out_dir = _build_root() / "host-replay" / hashlib.sha256(
-        json.dumps({"m": res["model"], "c": res["config"], "t": target}, sort_keys=True).encode()).hexdigest()[:16]
-    lib = out_dir / "libhc_sim.so"
-    if not lib.exists():
-        firmware.build_host_library(res["model"], out_dir, target, res["config"])
+    from generator.codegen import render as firmware, toolchain
+    lib = toolchain.stored_host_library(res["model"], target, res["config"])
     fw = firmware.HostFirmware(lib, real="double" if target == "host" else "float")
     seq = 0
     v = np.empty(res["ticks"])

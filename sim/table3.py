@@ -9,6 +9,7 @@ generator.cli.table3; the tables are printed by generator.reporting.tables.
 from __future__ import annotations
 
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
@@ -79,25 +80,65 @@ def write_traces(path, rows: list[dict], traces: dict) -> Path:
     return path
 
 
+def cell_key(suite: dict, case: TrackingCase, params, cam_path, engine: str) -> str:
+    """Store key of one Table III cell: the suite's content, the case, the rig (file and values),
+    the cam file's bytes, the engine and the source digest of the code that runs it."""
+    from generator.core import store
+    from generator.core.suitefile import content_hash
+    from .measure import rig_key
+    cam = Path(cam_path).read_bytes() if cam_path else "synthesised cam"
+    return store.digest("table3-cell", content_hash(suite), asdict(case), rig_key(params), cam, engine,
+                        store.source_digest("sim.table3"))
+
+
 def run_table3_cases(suite_path, cases, rig_path=None, cam_path=None, engine="python", jobs=None,
-                     show_progress=True, traces: dict | None = None) -> list[dict]:
+                     show_progress=True, traces: dict | None = None, reuse: bool = True) -> list[dict]:
     """Every case on its own fresh rig, in parallel; results in case order.  With a dict as
-    traces, it receives each case's recorded error (m, by case index; None when unstable)."""
+    traces, it receives each case's recorded error (m, by case index; None when unstable).
+
+    Each cell is an artefact of the store (kind "table3", cell_key: its metrics and recorded
+    error): reused when valid, unless reuse=False (or HYDRACAM_REUSE=0, or a timing such as the
+    bench's); made or reused, a row is the stored JSON."""
+    import json
     import multiprocessing as mp
 
-    jobs = jobs or os.cpu_count() or 1
-    prog = Progress("table3", len(cases)) if show_progress else None
-    out = {}
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as ex:
-        futs = [ex.submit(_worker, (str(suite_path), c, rig_path, cam_path, engine, traces is not None))
-                for c in cases]
-        for i, f in enumerate(futs):
-            case, res, err = f.result()
-            out[case] = res
-            if traces is not None:
-                traces[i] = err
-            if prog:
-                prog.advance(1, case.label())
+    from generator.core import store
+    from generator.core.suitefile import load_suite
+
+    from .rigparams import load_rig
+    suite, params = load_suite(suite_path), load_rig(rig_path)
+    keys = [cell_key(suite, c, params, cam_path, engine) for c in cases]
+    reuse = reuse and store.reuse_enabled()
+    entries = {i: store.lookup("table3", k) for i, k in enumerate(keys)} if reuse else {}
+    entries = {i: e for i, e in entries.items() if e is not None}
+    todo = [i for i in range(len(cases)) if i not in entries]
+    if show_progress and entries and not store.quiet():
+        print(f"table3: reused {len(entries)} of {len(cases)} cells ({store.kind_dir('table3')})",
+              file=sys.stderr, flush=True)
+    prog = Progress("table3", len(todo)) if show_progress and todo else None
+    if todo:
+        jobs = jobs or os.cpu_count() or 1
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as ex:
+            futs = {i: ex.submit(_worker, (str(suite_path), cases[i], rig_path, cam_path, engine, True)) for i in todo}
+            for i, f in futs.items():
+                case, res, err = f.result()
+
+                def build(tmp: Path, res=res, err=err) -> None:
+                    (tmp / "cell.json").write_text(json.dumps(res, sort_keys=True, default=store._plain))
+                    np.save(tmp / "error_m.npy", np.asarray(err if err is not None else [], np.float64))
+                    (tmp / "error.json").write_text(json.dumps({"recorded": err is not None}))
+                entries[i] = store.make("table3", keys[i], build, {"case": asdict(case), "engine": engine,
+                                                                   "suite_hash": suite.get("content_hash")},
+                                        reuse=False)
+                if prog:
+                    prog.advance(1, case.label())
     if prog:
         prog.finish()
-    return [{"case": asdict(c), **out[c]} for c in cases]
+    rows = []
+    for i, c in enumerate(cases):
+        path = entries[i].path
+        rows.append({"case": asdict(c), **json.loads((path / "cell.json").read_text())})
+        if traces is not None:
+            traces[i] = (np.load(path / "error_m.npy")
+                         if json.loads((path / "error.json").read_text())["recorded"] else None)
+    return rows

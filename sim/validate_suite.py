@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -56,16 +57,44 @@ def _worker(job):
     return name, validate_controller(suite["controllers"][name], load_rig(rig_path), seed)
 
 
-def validate_suite(suite_path, names, rig_path=None, seed=0, jobs=None, show_progress=True) -> dict:
-    prog = Progress("validate", len(names)) if show_progress else None
-    out = {}
-    with ProcessPoolExecutor(max_workers=jobs or os.cpu_count() or 1, mp_context=mp.get_context("spawn")) as ex:
-        futs = [ex.submit(_worker, (str(suite_path), n, rig_path, seed)) for n in names]
-        for f in futs:
-            name, res = f.result()
-            out[name] = res
-            if prog:
-                prog.advance(1, f"controller {name}")
+def validation_key(entry: dict, params, seed: int) -> str:
+    """Store key of one controller's validation: its suite entry, the rig (file and values), the
+    seed and the source digest of the validation code."""
+    from generator.core import store
+    from .measure import rig_key
+    return store.digest("validation", entry, rig_key(params), int(seed), store.source_digest("sim.validate_suite"))
+
+
+def validate_suite(suite_path, names, rig_path=None, seed=0, jobs=None, show_progress=True,
+                   reuse: bool = True) -> dict:
+    """validate_controller for each name, each on its own fresh rig, in parallel.  Each result is
+    an artefact of the store (kind "validation", validation_key): reused when valid, unless
+    reuse=False (or HYDRACAM_REUSE=0); made or reused, the result is the stored JSON."""
+    import json
+    from generator.core import store
+    from generator.core.suitefile import load_suite
+
+    from .rigparams import load_rig
+    suite, params = load_suite(suite_path), load_rig(rig_path)
+    keys = {n: validation_key(suite["controllers"][n], params, seed) for n in names}
+    reuse = reuse and store.reuse_enabled()
+    hits = {n: store.lookup("validation", keys[n]) for n in names} if reuse else {n: None for n in names}
+    todo = [n for n in names if hits[n] is None]
+    prog = Progress("validate", len(todo)) if show_progress and todo else None
+    if show_progress and len(todo) < len(names) and not store.quiet():
+        print(f"validate: reused {', '.join(n for n in names if hits[n] is not None)} "
+              f"({store.kind_dir('validation')})", file=sys.stderr, flush=True)
+    made = {}
+    if todo:
+        with ProcessPoolExecutor(max_workers=jobs or os.cpu_count() or 1, mp_context=mp.get_context("spawn")) as ex:
+            futs = [ex.submit(_worker, (str(suite_path), n, rig_path, seed)) for n in todo]
+            for f in futs:
+                name, res = f.result()
+                made[name] = store.make_json("validation", keys[name], lambda r=res: r,
+                                             {"controller": name, "seed": int(seed), "rig": str(params.path)},
+                                             reuse=False)[0]
+                if prog:
+                    prog.advance(1, f"controller {name}")
     if prog:
         prog.finish()
-    return out
+    return {n: made[n] if n in made else json.loads((hits[n].path / "value.json").read_text()) for n in names}

@@ -41,7 +41,8 @@ def bench_rig(sim_seconds: float, runs: int) -> dict:
 
 
 def _suite_for_bench(work: Path, quick: bool) -> tuple[Path, dict]:
-    """Measure and design a suite on the default rig (timed: the design-pipeline rows)."""
+    """Measure and design a suite on the default rig (timed: the design-pipeline rows; made again,
+    not reused from the store, and the store's entries replaced by these)."""
     from generator.core.frf import write_csv
     from sim.measure import measure_rig
     from sim.rigparams import load_rig
@@ -50,11 +51,11 @@ def _suite_for_bench(work: Path, quick: bool) -> tuple[Path, dict]:
     from generator.core.suitefile import write_suite
     work.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    frf = measure_rig(load_rig(), (0.5, 1, 2, 3, 4, 5), seed=0, show_progress=False, jobs=2)
+    frf = measure_rig(load_rig(), (0.5, 1, 2, 3, 4, 5), seed=0, show_progress=False, jobs=2, reuse=False)
     t_measure = time.perf_counter() - t0
     write_csv(frf, work / "frf.csv")
     t0 = time.perf_counter()
-    doc = build_suite(frf, log=lambda m: None)
+    doc = build_suite(frf, log=lambda m: None, reuse=False)
     t_design = time.perf_counter() - t0
     path = work / "suite.json"
     write_suite(doc, path)
@@ -73,7 +74,8 @@ def bench_pipeline(suite_path: Path, times: dict, quick: bool) -> list[dict]:
         return rows
     names = list(load_suite(suite_path)["controllers"])
     t0 = time.perf_counter()
-    run_table3_cases(suite_path, table3_cases(names, (0.1, 0.3, 0.5, 0.75, 1.0)), jobs=2, show_progress=False)
+    run_table3_cases(suite_path, table3_cases(names, (0.1, 0.3, 0.5, 0.75, 1.0)), jobs=2, show_progress=False,
+                     reuse=False)
     rows.append({"name": "pipeline: table3 (37 cases)", "unit": "s (2 workers)",
                  **_stats([time.perf_counter() - t0])})
     return rows

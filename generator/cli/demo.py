@@ -3,14 +3,15 @@
 measure -> design (Table I) -> validate (Table I col. 2, Table II) -> generate + compile firmware
 for every target -> Table III through the emulator -> report.md / report.html with the figures.
 Each stage is the same code as its own subcommand; this module only sequences them, shows one
-progress line over all stages, and writes the report from this run's data.
+progress line over all stages, and writes the report from this run's data.  Every stage's output
+is an artefact of the store (generator.core.store): a second `hydracam demo` reuses what is still
+valid (same rig, seed, cam and code) and says so, one line per reused stage.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -46,85 +47,107 @@ class StageProgress:
         self.stream.write(f"[{i}/{len(STAGES)}] {name}: {what}\n")
         self.stream.flush()
 
-    def done(self, note: str = "") -> None:
+    def done(self, note: str = "", entries=None) -> None:
+        """The stage's last line; with the store entries it used (generator.core.store.record),
+        'reused ...' when it made none of them."""
+        from generator.core import store
         dt = time.perf_counter() - self._t
         self.times[self._name] = dt
-        self.stream.write(f"[{STAGES.index(self._name) + 1}/{len(STAGES)}] {self._name}: done in {dt:.1f} s"
-                          f"{' - ' + note if note else ''}\n")
+        head = f"[{STAGES.index(self._name) + 1}/{len(STAGES)}] {self._name}:"
+        if entries and all(e.reused for e in entries):
+            self.stream.write(f"{head} reused from the store in {dt:.1f} s - {store.summary(entries)}"
+                              f"{'; ' + note if note else ''}\n")
+        else:
+            self.stream.write(f"{head} done in {dt:.1f} s{' - ' + note if note else ''}\n")
         self.stream.flush()
 
 
 def _measure(args, out: Path, prog: StageProgress):
+    from generator.core import store
     from generator.core.frf import read_csv, write_csv
     from sim.measure import measure_rig
     from sim.rigparams import load_rig
 
     prog.start("measure", "swept sine at 0.5, 1, 2, 3, 4, 5 mm")
     params = load_rig(args.rig)
-    frf = measure_rig(params, (0.5, 1, 2, 3, 4, 5), seed=args.seed, jobs=args.jobs)
+    with store.record() as used:
+        frf = measure_rig(params, (0.5, 1, 2, 3, 4, 5), seed=args.seed, jobs=args.jobs)
     write_csv(frf, out / "frf.csv")
-    prog.done(f"{out / 'frf.csv'}")
+    prog.done(f"{out / 'frf.csv'}", used)
     # the design reads the file, as `hydracam design --frf` does: the same suite, bit for bit
     return params, read_csv(out / "frf.csv")
 
 
 def _design(args, frf, out: Path, prog: StageProgress):
+    from generator.core import store
     from generator.core.suitefile import write_suite
     from generator.design.suite import build_suite
 
     prog.start("design", "nominal models, W_r, H-infinity robust performance A-F")
-    doc = build_suite(frf, seed=args.seed)
+    with store.record() as used:
+        doc = build_suite(frf, seed=args.seed)
     doc = write_suite(doc, out / "suite.json")
-    prog.done(f"{out / 'suite.json'}")
+    prog.done(f"{out / 'suite.json'}", used)
     return doc
 
 
 def _validate(args, out: Path, prog: StageProgress):
+    from generator.core import store
     from sim.validate_suite import validate_suite
 
     prog.start("validate", "measured sensitivity (Table I col. 2) and step responses (Table II)")
     suite = json.loads((out / "suite.json").read_text())
     names = list(suite["controllers"])
-    res = validate_suite(out / "suite.json", names, args.rig, args.seed, args.jobs)
+    with store.record() as used:
+        res = validate_suite(out / "suite.json", names, args.rig, args.seed, args.jobs)
     (out / "validation.json").write_text(json.dumps({"suite_hash": suite.get("content_hash"), "controllers": res},
                                                     default=float))
-    prog.done()
+    prog.done("", used)
     return res
 
 
 def _firmware(args, doc, out: Path, prog: StageProgress) -> list[dict]:
-    from generator.core import cam as cam_mod
-    from generator.codegen import render as firmware, fwmodel
+    from generator.core import cam as cam_mod, store
+    from generator.codegen import render as firmware, fwmodel, toolchain
 
     prog.start("firmware", "generate and compile host, generic-f32 and cortex-m4f")
     n = cam_mod.points_per_rev(600.0)
     profile = cam_mod.load_cam_csv(args.cam, n) if args.cam else None
     table = cam_mod.CamReference(profile).samples
     validation = json.loads((out / "validation.json").read_text()) if (out / "validation.json").exists() else None
-    model = fwmodel.build_firmware_model(doc, fwmodel.controller_order(doc["controllers"]), table,
-                                         suite_hash=doc["content_hash"], validation=validation)
+    src = store.source_digest("generator.codegen.render")
     results = []
-    for target in ("host", "generic-f32", "cortex-m4f"):
-        tree = out / f"fw-{target}"
-        if tree.exists():
-            shutil.rmtree(tree)
-        files = firmware.render(model, target, tree)
-        spec = firmware.TARGETS[target]
-        cc = spec["cc"] if shutil.which(spec["cc"]) else ("gcc" if target == "generic-f32" and shutil.which("gcc") else None)
-        entry = {"target": target, "path": str(tree), "files": len(files)}
-        if cc is None:
-            entry["compiled"] = False
-            entry["note"] = f"not built: {spec['cc']} missing (make toolchain)"
-        else:
+    with store.record() as used:
+        model, _ = store.make_json(
+            "fwmodel", store.digest("fwmodel", doc["content_hash"], list(map(float, table)), validation, src),
+            lambda: fwmodel.build_firmware_model(doc, fwmodel.controller_order(doc["controllers"]), table,
+                                                 suite_hash=doc["content_hash"], validation=validation),
+            {"suite_hash": doc["content_hash"]})
+        for target in ("host", "generic-f32", "cortex-m4f"):
+            tree = out / f"fw-{target}"
+            if tree.exists():
+                shutil.rmtree(tree)
+            spec = firmware.TARGETS[target]
+            cc = spec["cc"] if shutil.which(spec["cc"]) else ("gcc" if target == "generic-f32" and shutil.which("gcc") else None)
             goal = ["hc.elf"] if target == "cortex-m4f" else []
-            proc = subprocess.run(["make", "-C", str(tree), f"CC={cc}", *goal], capture_output=True, text=True)
-            entry["compiled"] = proc.returncode == 0
-            if proc.returncode != 0:
-                raise firmware.FirmwareBuildError(f"{target}: {(proc.stdout + proc.stderr).strip()[-2000:]}")
-            entry.update(firmware_size(tree, target))
-        results.append(entry)
+
+            def build(tmp: Path, target=target, cc=cc, goal=goal) -> None:
+                written = firmware.render(model, target, tmp)
+                (tmp / "rendered.json").write_text(json.dumps(sorted(Path(w).name for w in written)))
+                if cc is not None:
+                    toolchain.make(tmp, goal, cc=cc, what=f"the {target} firmware")
+            entry = store.make("firmware", store.digest("firmware", model, target, cc, src), build,
+                               {"target": target, "cc": cc, "suite_hash": doc["content_hash"]})
+            shutil.copytree(entry.path, tree, ignore=shutil.ignore_patterns(store.MANIFEST, "rendered.json"))
+            files = json.loads((entry.path / "rendered.json").read_text())
+            result = {"target": target, "path": str(tree), "files": len(files), "compiled": cc is not None}
+            if cc is None:
+                result["note"] = f"not built: {spec['cc']} missing (make toolchain)"
+            else:
+                result.update(firmware_size(tree, target))
+            results.append(result)
     (out / "firmware.json").write_text(json.dumps(results, indent=1))
-    prog.done(", ".join(f"{r['target']} {'ok' if r['compiled'] else 'skipped'}" for r in results))
+    prog.done(", ".join(f"{r['target']} {'ok' if r['compiled'] else 'skipped'}" for r in results), used)
     return results
 
 
@@ -142,17 +165,19 @@ def firmware_size(tree: Path, target: str) -> dict:
 
 
 def _table3(args, doc, out: Path, prog: StageProgress) -> dict:
+    from generator.core import store
     from sim.table3 import run_table3_cases, table3_cases, write_traces
 
     prog.start("table3", f"six controllers x five scales, baseline, ablations ({args.engine} engine)")
     cases = table3_cases(list(doc["controllers"]), (0.1, 0.3, 0.5, 0.75, 1.0), args.seed)
     t0 = time.perf_counter()
     traces: dict = {}
-    rows = run_table3_cases(out / "suite.json", cases, args.rig, args.cam, args.engine, args.jobs, traces=traces)
+    with store.record() as used:
+        rows = run_table3_cases(out / "suite.json", cases, args.rig, args.cam, args.engine, args.jobs, traces=traces)
     res = {"engine": args.engine, "wall_time_s": time.perf_counter() - t0, "rows": rows}
     (out / "table3.json").write_text(json.dumps(res, default=float, indent=1))
     write_traces(out / "table3_traces.npz", rows, traces)     # Figs. 9-10 of the report
-    prog.done()
+    prog.done("", used)
     return res
 
 

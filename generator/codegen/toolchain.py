@@ -1,8 +1,10 @@
 """Building a rendered firmware tree and measuring it: the one compile path, the one size parser.
 
 Every build of generated C goes through compile_shared (the host library of the tests, the
-emulator's library with the rig, sim/emulator.py), make (the board images, the demo) or the
-callgrind driver below; sizes are read by size_of only (the bench, the demo, the perf test).
+emulator's library with the rig, sim/emulator.py), make() below (a rendered tree's own Makefile:
+the board images, the demo) or the callgrind driver below; sizes are read by size_of only (the
+bench, the demo, the perf test).  Built host libraries are artefacts of the store
+(generator.core.store): stored_host_library.
 """
 from __future__ import annotations
 
@@ -63,6 +65,29 @@ def build_host_library(model: dict, out_dir, target: str = "host", config: dict 
                           includes=(out,), link_flags=("-lm", *(extra_flags or [])))
 
 
+def make(tree, goal=(), cc: str | None = None, what: str = "") -> None:
+    """Run a rendered tree's own Makefile (`make -s -C tree [CC=cc] goal...`); a missing `make`
+    or a failed build is a FirmwareBuildError naming `what` (default: the tree)."""
+    if shutil.which("make") is None:
+        raise FirmwareBuildError("make not found (apt-get install make)")
+    cmd = ["make", "-s", "-C", str(tree), *([f"CC={cc}"] if cc else []), *goal]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise FirmwareBuildError(f"building {what or tree} failed:\n{(proc.stdout + proc.stderr).strip()[-2000:]}")
+
+
+def stored_host_library(model: dict, target: str = "host", config: dict | None = None,
+                        extra_flags: list[str] | None = None) -> Path:
+    """build_host_library as an artefact of the store (kind "hostlib"), keyed by the model, target,
+    configuration, flags and the source digest of the generator: made once for every process."""
+    from generator.core import store
+    key = store.digest("hostlib", model, target, config or {}, extra_flags or [],
+                       store.source_digest("generator.codegen.render"))
+    entry = store.make("hostlib", key, lambda tmp: build_host_library(model, tmp, target, config, extra_flags),
+                       {"target": target, "config": config or {}, "suite_hash": model.get("suite_hash")})
+    return entry.path / "libhc_sim.so"
+
+
 def size_of(path: Path, tool: str) -> dict:
     """`size` of an image or archive (an archive's objects summed): text, data, bss, flash
     (text + data) and ram (data + bss) in bytes, and the tool's warnings."""
@@ -82,9 +107,7 @@ def arm_size(model: dict, work_dir) -> dict | None:
         return None
     work = Path(work_dir)
     render(model, "cortex-m4f", work)
-    proc = subprocess.run(["make", "-C", str(work), "hc.elf"], capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise FirmwareBuildError(proc.stdout + proc.stderr)
+    make(work, ["hc.elf"], what="the cortex-m4f image")
     return size_of(work / "hc.elf", "arm-none-eabi-size")
 
 

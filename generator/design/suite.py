@@ -192,8 +192,32 @@ def design_range(frf: FrfSet, name: str, *, seed: int = 0, timeout_s: float = 30
     }
 
 
-def build_suite(frf: FrfSet, *, names=tuple(RANGES), seed: int = 0, log=_log) -> dict:
-    """All ranges -> the suite document (without its hash; see write_suite)."""
+def build_suite(frf: FrfSet, *, names=tuple(RANGES), seed: int = 0, log=_log, reuse: bool = True) -> dict:
+    """All ranges -> the suite document (without its hash; see write_suite).
+
+    An artefact of the store (generator.core.store, kind "suite"): keyed by the FRF's arrays and
+    file name, the ranges, the seed and the source digest of the design code; reuse=False (or
+    HYDRACAM_REUSE=0) designs again.  A reused suite keeps the timing of the run that made it; made or reused, the
+    document is the stored JSON."""
+    import json
+    from generator.core import store
+    names = tuple(names)
+    key = store.digest("suite", frf.amplitudes_mm, frf.freqs_hz, frf.response,
+                       frf.std_err if frf.std_err is not None else "no std_err",
+                       Path(frf.source).name if frf.source else "", list(names), int(seed),
+                       store.source_digest("generator.design.suite"))
+
+    def build(tmp: Path) -> None:
+        (tmp / "suite.json").write_text(json.dumps(_design_suite(frf, names, seed, log), sort_keys=True))
+    entry = store.make("suite", key, build, {"frf_sha256": hashlib.sha256(
+        np.ascontiguousarray(frf.response).tobytes()).hexdigest(), "names": list(names), "seed": int(seed)}, reuse)
+    if entry.reused and not store.quiet():
+        log(f"design: {entry.note('the suite ' + ', '.join(names))}")
+    # the stored file, made now or before: the same document either way (JSON types, exact floats)
+    return json.loads((entry.path / "suite.json").read_text())
+
+
+def _design_suite(frf: FrfSet, names, seed: int, log) -> dict:
     t0 = time.perf_counter()
     jobs = max(1, min(len(names), int(os.environ.get("HYDRACAM_JOBS", os.cpu_count() or 1))))
     if jobs == 1:
