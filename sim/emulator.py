@@ -197,6 +197,26 @@ class Emulator(FirmwareLib):
         done = int(self.lib.hc_emu_track(n, dp(rn), float(divergence_m), dp(r), dp(y), dp(v), reason))
         return {"r_m": r[:done], "y_m": y[:done], "v_m": v[:done], "ticks": done, "reason": int(reason[0])}
 
+    def track_cam(self, n_chunks: int, chunk: int, table, k0: int, divergence_m: float = DIVERGENCE_M) -> dict:
+        """n_chunks x chunk ticks of cam tracking at the board's own cam scale, in one C call
+        (hc_emu_track_cam): per chunk the reference is the scale the board shows times the table,
+        as a host loop of track() calls makes it, and the link's bytes are read and dropped after
+        each chunk.  Returns the error per tick and the scale, controller and faults per chunk of
+        the chunks completed ("chunks"), and why it stopped ("reason", 0 if it did not)."""
+        tb = np.ascontiguousarray(table, dtype=np.float64)
+        n = int(n_chunks) * int(chunk)
+        e = np.zeros(n)
+        scale = np.zeros(int(n_chunks))
+        ctl = np.zeros(int(n_chunks), np.uint32)
+        faults = np.zeros(int(n_chunks), np.uint32)
+        reason = self.ffi.new("int32_t *")
+        cast = lambda t, a: self.ffi.cast(t, self.ffi.from_buffer(a))
+        done = int(self.lib.hc_emu_track_cam(int(n_chunks), int(chunk), cast("double *", tb), tb.size, int(k0),
+                                             float(divergence_m), cast("double *", e), cast("double *", scale),
+                                             cast("uint32_t *", ctl), cast("uint32_t *", faults), reason))
+        return {"e_m": e[:done * int(chunk)], "scale": scale[:done], "controller": ctl[:done].astype(int),
+                "faults": faults[:min(done + 1, int(n_chunks))], "chunks": done, "reason": int(reason[0])}
+
     def set_supply_scale(self, scale: float) -> None:
         self.lib.hc_emu_set_supply_scale(float(scale))
 

@@ -3,7 +3,7 @@ files and arguments exit 2; a subcommand whose module is missing is listed, not 
 import numpy as np
 import pytest
 
-import fw_fixtures as fx
+from testsupport import fw_fixtures as fx
 from generator import cli
 from generator.core.frf import FrfSet, write_csv
 from generator.core.suitefile import write_suite

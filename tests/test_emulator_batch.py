@@ -1,6 +1,7 @@
 """Batch emulator: the generated firmware in C against the rig agrees with the Python reference
 loop on Table III metrics, reuses its cached build, and keeps instances independent."""
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ from sim import emulator as em
 from generator.reference.controllers import BASELINE
 from sim.tracking import TrackingCase, run_case
 
-pytestmark = pytest.mark.skipif(em.shutil.which("gcc") is None, reason="gcc not installed")
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 
 CASES = [TrackingCase("F", 1.0), TrackingCase("A", 1.0), TrackingCase("F", 0.1), TrackingCase("A", 0.1),
          TrackingCase("F", 1.0, ("fb",)), TrackingCase("F", 1.0, ("fb", "rc"))]
@@ -105,3 +106,41 @@ def test_emulate_refuses_bad_arguments(default_suite_file, capsys, argv, needle)
     assert main(["emulate", "--suite", str(default_suite_file), *argv]) == 2
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1
+
+
+def test_cam_tracking_in_c_chunks_is_the_host_loop_bit_for_bit(default_suite):
+    """Emulator.track_cam (one C call for many chunks, the ramp tests' engine) makes exactly the
+    calls a Python loop of track() + read_tx() makes: the same error, scale and controller, to
+    the bit, through a scale ramp the board makes itself (controller F, board defaults)."""
+    from generator.codegen import protocol as pr
+    from generator.core.cam import CamReference
+    from sim.rigparams import load_rig
+    rig, cam = load_rig(), CamReference()
+    lib, _ = em.case_library(default_suite, None, 600.0, rig, 0.2, realtime=True)
+    table = np.asarray(cam.samples, float)
+    chunk, n_chunks = 20, 400
+
+    def board():
+        emu = em.Emulator(lib, rig, seed=3, n_per_rev=cam.n)
+        emu.command(pr.encode_set_controller(1, emu.controller_names().index("F"))
+                    + pr.encode_set_scale_rate(2, 0.5) + pr.encode_set_cam_scale(3, 0.9))
+        return emu
+    py, e_py, sc_py, ctl_py = board(), [], [], []
+    for j in range(n_chunks):
+        s_now = py.lib.hc_signals().cam_scale
+        rec = py.track(s_now * table[(j * chunk + 1 + np.arange(chunk)) % cam.n])
+        e_py.append(rec["r_m"] - rec["y_m"])
+        sig = py.lib.hc_signals()
+        sc_py.append(sig.cam_scale)
+        ctl_py.append(sig.controller)
+        py.read_tx()
+    c = board()
+    first = c.track_cam(150, chunk, table, 0)
+    rest = c.track_cam(n_chunks - 150, chunk, table, 150 * chunk)
+    assert first["chunks"] == 150 and rest["chunks"] == n_chunks - 150 and rest["reason"] == 0
+    e_c = np.concatenate([first["e_m"], rest["e_m"]])
+    assert np.array_equal(e_c, np.concatenate(e_py))
+    assert np.array_equal(np.r_[first["scale"], rest["scale"]], sc_py)
+    assert list(np.r_[first["controller"], rest["controller"]]) == ctl_py
+    assert sc_py[0] < 0.25 and sc_py[-1] > 0.85            # the ramp happened inside the compared run
+    assert py.lib.hc_emu_status_get().ticks == c.lib.hc_emu_status_get().ticks == n_chunks * chunk

@@ -10,11 +10,11 @@ import shutil
 import numpy as np
 import pytest
 
-import test_firmware_safety as safety
 from generator.codegen import render as fw
 from generator.codegen import fwmodel, protocol as pr
 from generator.core.cam import CamReference
 from sim.rig import Rig
+from testsupport import safety
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 
@@ -71,7 +71,7 @@ def _check(rec, cause, within):
     assert T0 <= k <= T0 + within, (k, T0)
     assert rec["first"][k] == cause and np.all((rec["faults"][k:].astype(int) & cause) == cause)
     assert rec["max_abs_position_m"] < safety.SOFT
-    tl = safety._telemetry(rec)
+    tl = safety.telemetry_rows(rec)
     assert [i for i, _, _ in tl] == list(range(len(rec["v"])))          # nothing lost
     assert all(r["faults"] & cause for i, r, _ in tl if i > k)
     return k

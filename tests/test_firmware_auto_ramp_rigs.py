@@ -3,7 +3,7 @@ stand with the valve sized for the cam by the manufacturer's procedure (README, 
 
 The whole chain as an engineer would run it on that stand: its own swept-sine measurement (seed
 0), the suite designed from that FRF alone, the validation on the rig (Table I column 2, Table II:
-the selection table's eligibility), then the ramp of tests/test_firmware_auto_ramp.py (the board
+the selection table's eligibility), then the ramp of tests/test_firmware_auto_ramp.py (tests/testsupport/ramp.py; the board
 ramps 0.1 -> 1.0 -> 0.1 over 60 s at 0.03 /s) in auto and with each controller fixed, for rig
 noise seeds 0, 1 and 2.  Both criteria are asserted on every seed: the band RMS within 1.2 x the
 best fixed controller, and every automatic switch's transient within the incoming controller's own
@@ -15,8 +15,7 @@ import shutil
 import numpy as np
 import pytest
 
-import test_firmware_auto_ramp as ramp
-from generator.codegen import protocol as pr
+from testsupport import ramp
 from generator.core.cam import CamReference
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
@@ -48,17 +47,12 @@ def rig_board(tmp_path_factory):
 
 @pytest.fixture(scope="module", params=[0, 1, 2], ids=lambda s: f"rig-seed-{s}")
 def runs(rig_board, request):
-    lib, model, params, cam = rig_board
-    names = [c["name"] for c in model["controllers"]]
-    out = {"auto": ramp._run(rig_board, pr.encode_auto_select(200), request.param)}
-    for i, name in enumerate(names):
-        out[name] = ramp._run(rig_board, pr.encode_set_controller(200, i), request.param)
-    return names, out, model
+    return ramp.ramp_runs(rig_board, request.param)
 
 
 def test_auto_on_the_valve38_ramp_is_within_20_percent_of_the_best_fixed(runs):
-    ramp.test_auto_on_the_scale_ramp_is_within_20_percent_of_the_best_fixed(runs)
+    ramp.check_auto_within_best_fixed(runs)
 
 
 def test_auto_switch_transients_on_the_valve38_ramp(runs):
-    ramp.test_auto_switch_transients_stay_within_the_incoming_steady_error(runs)
+    ramp.check_switch_transients(runs)

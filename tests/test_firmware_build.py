@@ -7,7 +7,7 @@ import subprocess
 
 import pytest
 
-import fw_fixtures as fx
+from testsupport import fw_fixtures as fx
 from generator import cli
 from generator.codegen import render as fw
 from generator.core.errors import InputError

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-import fw_fixtures as fx
+from testsupport import fw_fixtures as fx
 from generator.codegen import render as fw
 from generator.codegen import protocol as pr
 

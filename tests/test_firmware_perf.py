@@ -4,7 +4,7 @@ import shutil
 
 import pytest
 
-import fw_fixtures as fx
+from testsupport import fw_fixtures as fx
 from generator.codegen import render as fw
 
 

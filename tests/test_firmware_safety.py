@@ -13,15 +13,15 @@ import shutil
 import numpy as np
 import pytest
 
-import fw_fixtures as fx
+from testsupport import fw_fixtures as fx
 from generator.codegen import render as fw
 from generator.codegen import protocol as pr
+from testsupport.safety import SOFT, run, telemetry_rows as _telemetry
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed: cannot build the host firmware")
 
 F = pr.FAULT_BITS
 CFG = fw.DEFAULT_CONFIG
-SOFT = CFG["soft_limit_m"]
 STOP_STEP = CFG["stop_rate_m_s"] * fx.DT
 N = 200                       # ticks a revolution at 600 r/min
 STEEP = 3 * N + 95            # on the lobe's flank, moving fast
@@ -33,44 +33,6 @@ def _fw(controller="A", config=()):
     h.command(pr.encode_set_controller(1, ["A", "C", "F"].index(controller)))
     h.read_tx()
     return h
-
-
-def run(h, n, sensor=None, actuator=None, events=None, at=None, plant=None):
-    """Closed loop for n ticks.  sensor(k, counts) -> counts the firmware reads; actuator(k, v) ->
-    what reaches the plant; events {tick: bytes or callable(h)} before that tick."""
-    plant = plant or fx.LinearPlant()
-    mas = fx.master_counts(n)
-    keys = ("v", "y", "r", "faults", "first", "state", "status", "open_loop")
-    rec = {k: np.zeros(n) for k in keys}
-    tx = bytearray()
-    for k in range(n):
-        ev = (events or {}).get(k)
-        if callable(ev):
-            ev(h)
-        elif ev is not None:
-            h.command(ev)
-        true = plant.counts()
-        h.set_inputs(sensor(k, true) if sensor else true, int(mas[k]))
-        v = h.step()
-        plant.step(actuator(k, v) if actuator else v)
-        s = h._sig
-        rec["v"][k], rec["y"][k], rec["r"][k] = v, true * fx.M_PER_COUNT, s.r_m
-        rec["faults"][k], rec["first"][k], rec["state"][k] = s.faults, s.first_fault, s.state
-        rec["status"][k], rec["open_loop"][k] = s.status, s.open_loop
-        if k % 256 == 255:
-            tx += h.read_tx()
-    tx += h.read_tx(flush=True)
-    rec["frames"] = pr.FrameDecoder().feed(bytes(tx))
-    return rec
-
-
-def _telemetry(rec):
-    out = []
-    for f in rec["frames"]:
-        if f.name == "telemetry":
-            for j, r in enumerate(f.records):
-                out.append((f.values["first_index"] + j, r, f.values["first_fault"]))
-    return out
 
 
 def _check_fault(rec, t0, cause, open_loop, within=10):

@@ -14,7 +14,7 @@ import shutil
 import numpy as np
 import pytest
 
-import fw_fixtures as fx
+from testsupport import fw_fixtures as fx
 from generator.codegen import protocol as pr
 from generator.codegen import render as fw
 

@@ -11,7 +11,7 @@ import shutil
 import numpy as np
 import pytest
 
-import fw_fixtures as fx
+from testsupport import fw_fixtures as fx
 from generator.codegen import render as fw
 from generator.codegen import protocol as pr
 

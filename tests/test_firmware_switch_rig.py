@@ -14,7 +14,7 @@ from generator.codegen import fwmodel, protocol as pr
 from generator.core.cam import CamReference
 from sim.rig import Rig
 
-from fw_fixtures import assert_switch_transients
+from testsupport.fw_fixtures import assert_switch_transients
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 

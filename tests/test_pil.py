@@ -25,7 +25,7 @@ INPUTS = 300
 
 @pytest.fixture(scope="module")
 def fixture_model():
-    from fw_fixtures import make_model
+    from testsupport.fw_fixtures import make_model
     return make_model()
 
 
@@ -258,7 +258,7 @@ def test_switch_f_a_f_on_the_target(default_suite_file):
                 h.read_tx()
             return v, cam[k % n] - enc * m_per_count
         stay[name] = np.abs(loop(hstep, hcmd, name, {}))
-    from fw_fixtures import assert_switch_transients
+    from testsupport.fw_fixtures import assert_switch_transients
     assert_switch_transients(sw, stay, (("F->A", t0, "A"), ("A->F", t1, "F")), n, " on the target")
     # before the first switch the target ran F exactly as the float32 host build does
     assert np.array_equal(sw[:t0 - w], stay["F"][:t0 - w])

@@ -22,7 +22,7 @@ import pytest
 from sim import pil
 from supervisor.app import SupervisorApp
 from supervisor.link import SerialLink
-from sv_pilot import until as _until, text as _text
+from testsupport.sv_pilot import until as _until, text as _text
 
 pytestmark = [pytest.mark.skipif(pil.missing_tools() is not None, reason=f"PIL: {pil.missing_tools()}"),
               pytest.mark.filterwarnings("ignore::ResourceWarning")]

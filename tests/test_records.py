@@ -4,7 +4,7 @@ import copy
 
 import pytest
 
-import fw_fixtures as fx
+from testsupport import fw_fixtures as fx
 from generator.cli.bench import _mac_lower_bound
 from generator.codegen import fwmodel, render
 from generator.core import records, suitefile

@@ -1,7 +1,7 @@
 """The supervisor end to end: Textual Pilot against an emulated board over a pty (issue 7).
 
 The board is the real-time emulator (sim.realtime) when it is present, else the stand-in of
-test_supervisor_board (the same generated firmware and C rig, paced by a thread).  Each test runs
+testsupport.board (the same generated firmware and C rig, paced by a thread).  Each test runs
 the app headless and waits on what the operator would see.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ from generator.codegen import protocol
 from supervisor.app import SupervisorApp
 from supervisor.link import ReplayLink, SerialLink
 from supervisor.recording import read_recording
-from sv_pilot import realtime_board, until as _until, text as _text
+from testsupport.sv_pilot import realtime_board, until as _until, text as _text
 
 pytestmark = pytest.mark.filterwarnings("ignore::ResourceWarning")
 

@@ -31,7 +31,7 @@ def _cpu() -> float:
 
 
 def test_keeps_up_at_2khz_without_losing_frames():
-    from test_supervisor_board import start_board
+    from testsupport.board import start_board
     board = start_board()
     try:
         async def main():

@@ -13,7 +13,7 @@ from hypothesis import given, settings, strategies as st
 from generator.codegen import protocol as pr
 from supervisor.decode import RECORD_DTYPE, BulkDecoder, records_array
 from supervisor.state import TelemetryState
-from test_supervisor_decoder import REC, _flip, _frame, ops
+from testsupport.frames import REC, _flip, _frame, ops
 
 
 def _stream(plan):

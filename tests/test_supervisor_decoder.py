@@ -8,29 +8,7 @@ collision of a corrupted frame (probability 2^-16 each) cannot make the test fla
 from hypothesis import given, settings, strategies as st
 
 from generator.codegen import protocol as pr
-
-REC = {"ref_m": 1e-3, "pos_counts": 5, "err_m": 1e-6, "v3m_m": 0.0, "u_rc_m": 0.0, "u_ff_m": 0.0,
-       "controller": 1, "plugins": 3, "status": 0, "faults": 0}
-
-
-def _frame(seq: int, kind: int, n: int) -> bytes:
-    if kind == 0:
-        return pr.encode_telemetry(seq, 1000 + 8 * seq, [dict(REC, pos_counts=seq + j) for j in range(n)])
-    return pr.encode("ack", seq, cmd_id=0x10, cmd_seq=seq, result=0, reason=0)
-
-
-def _flip(frame: bytes, pos: int, bit: int) -> bytes:
-    i = 1 + pos % (len(frame) - 2)                 # inside the delimiters
-    b = frame[i] ^ (1 << bit)
-    if b == 0:                                     # a new delimiter would split, not flip
-        b = frame[i] ^ (1 << ((bit + 1) % 8))
-    return frame[:i] + bytes([b]) + frame[i + 1:]
-
-
-ops = st.tuples(st.sampled_from(["ok", "ok", "ok", "flip", "trunc", "dup"]), st.integers(0, 1),
-                st.integers(0, 8), st.integers(0, 10_000), st.integers(0, 7),
-                st.binary(max_size=40))
-
+from testsupport.frames import _flip, _frame, ops
 
 @settings(max_examples=150, derandomize=True, deadline=None)
 @given(st.lists(ops, min_size=1, max_size=30), st.lists(st.integers(1, 97), max_size=20))

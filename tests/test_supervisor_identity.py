@@ -14,7 +14,7 @@ import pytest
 
 from supervisor.app import SupervisorApp
 from supervisor.link import SerialLink
-from sv_pilot import realtime_board, until as _until
+from testsupport.sv_pilot import realtime_board, until as _until
 
 pytestmark = pytest.mark.filterwarnings("ignore::ResourceWarning")
 

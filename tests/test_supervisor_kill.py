@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_recording_survives_sigkill_and_replays(tmp_path):
-    from test_supervisor_board import start_board
+    from testsupport.board import start_board
     board = start_board()
     master, slave = os.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 48, 160, 0, 0))

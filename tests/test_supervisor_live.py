@@ -2,7 +2,7 @@
 row of the segment table; the recording keeps the command (seq, send time, result, round trip,
 applied sample) and the events, and its replay shows them again on the plots and in the log.
 
-Against the real-time emulator of the default rig's designed suite (test_supervisor_board).
+Against the real-time emulator of the default rig's designed suite (testsupport.board).
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from textual import events as tx_events
 from supervisor.app import SupervisorApp
 from supervisor.link import ReplayLink, SerialLink
 from supervisor.recording import read_recording, split_events
-from sv_pilot import realtime_board, until as _until, text as _text
+from testsupport.sv_pilot import realtime_board, until as _until, text as _text
 
 pytestmark = pytest.mark.filterwarnings("ignore::ResourceWarning")
 ROOT = Path(__file__).resolve().parents[1]

@@ -3,7 +3,7 @@ set_cam_scale, so the board ramps (its feedforward's preview knows the ramp); a 
 board's build maximum comes back rejected with the board's reason, one outside the protocol's
 range is refused before it is sent, and a malformed request names what is wrong.
 
-The board is the real-time emulator on a pty (tests/sv_pilot.realtime_board), as in
+The board is the real-time emulator on a pty (tests/testsupport/sv_pilot.realtime_board), as in
 test_supervisor_identity.
 """
 from __future__ import annotations
@@ -16,7 +16,7 @@ from generator.codegen import render
 from supervisor import safety
 from supervisor.app import SupervisorApp
 from supervisor.link import SerialLink
-from sv_pilot import realtime_board, until as _until
+from testsupport.sv_pilot import realtime_board, until as _until
 
 pytestmark = pytest.mark.filterwarnings("ignore::ResourceWarning")
 

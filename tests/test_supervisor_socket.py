@@ -33,7 +33,7 @@ SECONDS = float(os.environ.get("HYDRACAM_SV_SOCKET_S", "60"))
 
 
 def _serve(tmp_path):
-    from fw_fixtures import make_suite
+    from testsupport.fw_fixtures import make_suite
     suite = make_suite(("A", "C", "F"))
     path = tmp_path / "suite.json"
     path.write_text(json.dumps(suite, sort_keys=True))

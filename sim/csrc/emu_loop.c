@@ -72,6 +72,45 @@ int64_t hc_emu_track(int64_t n, const double *r_next, double divergence_m,
     return n;
 }
 
+int64_t hc_emu_track_cam(int64_t n_chunks, int32_t chunk, const double *table, int32_t n_table, int64_t k0,
+                         double divergence_m, double *e_m, double *scale, uint32_t *controller,
+                         uint32_t *faults, int32_t *reason)
+{
+    enum { MAX_CHUNK = 4096 };
+    static double r_next[MAX_CHUNK], r[MAX_CHUNK], y[MAX_CHUNK];
+    static uint8_t drain[4096];
+    const hc_signals_t *s = hc_signals();
+    int64_t c;
+    int32_t i;
+    *reason = HC_EMU_OK;
+    if (chunk <= 0 || chunk > MAX_CHUNK || n_table <= 0) {
+        *reason = HC_EMU_NONFINITE;
+        return 0;
+    }
+    for (c = 0; c < n_chunks; c++) {
+        const double sc = (double)s->cam_scale;
+        const int64_t base = k0 + c * (int64_t)chunk + 1;
+        int64_t done;
+        for (i = 0; i < chunk; i++) {
+            r_next[i] = sc * table[(base + i) % n_table];
+        }
+        done = hc_emu_track(chunk, r_next, divergence_m, r, y, NULL, reason);
+        for (i = 0; i < (int32_t)done; i++) {
+            e_m[c * (int64_t)chunk + i] = r[i] - y[i];
+        }
+        scale[c] = (double)s->cam_scale;
+        controller[c] = s->controller;
+        faults[c] = s->faults;
+        if (done != chunk || s->faults != 0u) {
+            return c;
+        }
+        hc_background();
+        while (hc_tx_pop(drain, (uint32_t)sizeof drain) != 0u) {
+        }
+    }
+    return n_chunks;
+}
+
 uint64_t hc_emu_run(uint32_t n)
 {
     uint32_t k;

@@ -41,6 +41,18 @@ void hc_emu_init(const hc_rig_params *p, uint64_t seed, uint32_t master_step, ui
 int64_t hc_emu_track(int64_t n, const double *r_next, double divergence_m,
                      double *r_m, double *y_m, double *v_m, int32_t *reason);
 
+/* Cam tracking at the firmware's own cam scale, in chunks of `chunk` ticks: what a host loop of
+ * hc_emu_track calls does, without a return to the host per chunk.  Before chunk c the cam scale
+ * is read from hc_signals(), r_next[i] = scale * table[(k0 + c chunk + 1 + i) mod n_table]; the
+ * chunk's error r - y goes to e_m[c chunk + i], then the signals' cam_scale, controller and faults
+ * to scale[c], controller[c], faults[c]; then the background loop runs (hc_background) and the
+ * transmit ring is drained and dropped, as the host's reading of the link would.  Stops after a
+ * chunk that ended early (*reason as hc_emu_track's) or with a fault latched; returns the chunks
+ * completed (a stopped one not counted; its faults[c] is set). */
+int64_t hc_emu_track_cam(int64_t n_chunks, int32_t chunk, const double *table, int32_t n_table, int64_t k0,
+                         double divergence_m, double *e_m, double *scale, uint32_t *controller,
+                         uint32_t *faults, int32_t *reason);
+
 /* Run n ticks with nothing recorded (real-time chunks); returns the total ticks since init. */
 uint64_t hc_emu_run(uint32_t n);
 

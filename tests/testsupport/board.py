@@ -1,4 +1,4 @@
-"""The board for the supervisor tests: the real-time emulator (sim.realtime) on a pty symlink.
+"""The board for the supervisor tests (shared set-up, not a test module): the real-time emulator (sim.realtime) on a pty symlink.
 
 `start_board()` returns what the app tests need; `cut(s)` pulls the cable: the emulator is
 stopped (its pty vanishes, as a USB-serial board unplugged) and a fresh one is started after s
@@ -21,7 +21,7 @@ import tty
 
 
 def make_emulator(names=("A", "C", "F")):
-    from fw_fixtures import make_suite
+    from testsupport.fw_fixtures import make_suite
     from sim.emulator import Emulator, case_library
     from sim.rigparams import load_rig
 
@@ -115,7 +115,7 @@ def start_board(suite_path=None, controllers=("A", "C", "F")) -> _Board:
     import tempfile
     from pathlib import Path
 
-    from fw_fixtures import make_suite
+    from testsupport.fw_fixtures import make_suite
     tmp = Path(tempfile.mkdtemp(prefix="hcsv-"))
     if suite_path is None:
         suite = make_suite(tuple(controllers))

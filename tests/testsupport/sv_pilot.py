@@ -1,7 +1,7 @@
 """What the supervisor's Pilot tests share (no tests here): the emulated board as a module
 fixture, waiting on what the operator would see, and a widget's text.
 
-The board is test_supervisor_board.start_board: the real-time emulator (`hydracam emulate
+The board is testsupport.board.start_board: the real-time emulator (`hydracam emulate
 --serve`, the host-built firmware closed around the C rig) in a subprocess on a pty symlink.
 """
 from __future__ import annotations
@@ -16,7 +16,7 @@ def realtime_board(controllers=None):
     `controllers` in that order), stopped after the module."""
     @pytest.fixture(scope="module")
     def board(default_suite_file):
-        from test_supervisor_board import start_board
+        from testsupport.board import start_board
         b = start_board(default_suite_file, **({"controllers": tuple(controllers)} if controllers else {}))
         yield b
         b.stop()
