@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench install clean toolchain
+.PHONY: demo test check bench install clean toolchain
 
 # pip's "Location '...' is ignored: it is neither a file nor a directory" lines are about this
 # machine's pip configuration (an extra index without that package), not about the project:
@@ -25,8 +25,18 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/hydracam demo
 
+# Tests in tiers (markers: tests/conftest.py): `make check` = unit + integration, the inner loop;
+# `make test` = every tier (the acceptance criteria too), what .ci/run calls.  Two xdist workers,
+# one module each at a time (module fixtures stay in one process); designs and builds come from
+# the artefact store (build/cache, or HYDRACAM_CACHE), made once by whichever worker asks first.
+PYTEST_WORKERS ?= 2
+PYTEST_PAR = -n $(PYTEST_WORKERS) --dist loadfile
+
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(PYTEST_PAR)
+
+check: $(STAMP)
+	$(BIN)/python -m pytest $(PYTEST_PAR) -m "unit or integration"
 
 bench: $(STAMP)
 	$(BIN)/hydracam bench

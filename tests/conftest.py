@@ -1,5 +1,56 @@
-"""Shared fixtures: the default rig's measured FRF is made once per test session."""
+"""Shared fixtures and the test tiers.
+
+Fixtures: the default rig's measured FRF and the suite designed from it, through the artefact
+store (generator/core/store.py): made once, by whichever test process asks first (a file lock
+makes a pytest-xdist worker that asks at the same time wait for it), and reused by every later
+session while the code that makes them is unchanged.
+
+Tiers (markers registered in pyproject.toml; `make check` runs unit + integration, `make test`
+every tier):
+  unit         no design, no long run (seconds: the hand-made suite of testsupport.fw_fixtures at
+               most);
+  integration  the designed suite, the emulator, the boards, the CLI stages end to end;
+  acceptance   the issues' "Done when" criteria: the long ramps, the demo, the minute-long link runs.
+Each module's tier is in TIERS below (a test may carry its own marker instead, which wins); a
+unit test that asks for a design fixture is integration whatever its module says; a module in no
+tier fails the collection.
+"""
 import pytest
+
+TIER_NAMES = ("unit", "integration", "acceptance")
+TIERS = {
+    "unit": """allowable_amplitude architecture cam campaign_spec fitting frf_files frf_std_err hinf
+        metrics metrics_long nominal pil_protocol protocol records repetitive rig_air rig_params
+        rig_physics rig_eval steady store supervisor_bulk_decode supervisor_decoder supervisor_desk
+        verdicts zpetc firmware_build firmware_host firmware_select firmware_switch firmware_scale_ff
+        firmware_scale_rate firmware_perf firmware_safety cli_errors bad_inputs cam_checks""",
+    "integration": """emulator_batch emulator_realtime fault_injection_rig firmware_switch_rig firmware_fuzz
+        pil rig_frf rig_margin rig_variants rpm suite report tracking_cli validate_cli campaign_run
+        supervisor_app supervisor_identity supervisor_kill supervisor_live supervisor_bench bench""",
+    "acceptance": """firmware_auto_ramp firmware_auto_ramp_rigs supervisor_scale_ramp supervisor_socket
+        pil_supervisor demo""",
+}
+MODULE_TIER = {f"test_{m}": tier for tier, mods in TIERS.items() for m in mods.split()}
+DESIGN_FIXTURES = {"default_frf", "default_frf_csv", "default_suite", "default_suite_file"}
+
+
+def pytest_collection_modifyitems(config, items):
+    missing = set()
+    for item in items:
+        own = [m.name for m in item.iter_markers() if m.name in TIER_NAMES]
+        if own:
+            continue
+        module = item.module.__name__.rpartition(".")[2]
+        tier = MODULE_TIER.get(module)
+        if tier is None:
+            missing.add(module)
+            continue
+        if tier == "unit" and DESIGN_FIXTURES & set(item.fixturenames):
+            tier = "integration"
+        item.add_marker(getattr(pytest.mark, tier))
+    if missing:
+        raise pytest.UsageError(f"tests/conftest.py: no tier for {', '.join(sorted(missing))}: "
+                                f"add each to TIERS (unit, integration or acceptance)")
 
 
 @pytest.fixture(scope="session")
@@ -21,7 +72,8 @@ def default_frf_csv(default_frf, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def default_suite(default_frf):
-    """The suite A-F designed from the default rig's FRF (the one slow fixture, ~30 s)."""
+    """The suite A-F designed from the default rig's FRF (the one slow fixture; from the store
+    once any session has made it)."""
     from generator.design.suite import build_suite
 
     return build_suite(default_frf, log=lambda m: None)
