@@ -41,8 +41,9 @@ def bench_rig(sim_seconds: float, runs: int) -> dict:
 
 
 def _suite_for_bench(work: Path, quick: bool) -> tuple[Path, dict]:
-    """Measure and design a suite on the default rig (timed: the design-pipeline rows; made again,
-    not reused from the store, and the store's entries replaced by these)."""
+    """Measure and design a suite on the default rig, timed (the design-pipeline rows): made
+    again, not reused from the store (whose entries these replace).  With quick, the store's
+    suite when it has one (and the two rows say they were not timed)."""
     from generator.core.frf import write_csv
     from sim.measure import measure_rig
     from sim.rigparams import load_rig
@@ -51,14 +52,16 @@ def _suite_for_bench(work: Path, quick: bool) -> tuple[Path, dict]:
     from generator.core.suitefile import write_suite
     work.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    frf = measure_rig(load_rig(), (0.5, 1, 2, 3, 4, 5), seed=0, show_progress=False, jobs=2, reuse=False)
+    frf = measure_rig(load_rig(), (0.5, 1, 2, 3, 4, 5), seed=0, show_progress=False, jobs=2, reuse=quick)
     t_measure = time.perf_counter() - t0
     write_csv(frf, work / "frf.csv")
     t0 = time.perf_counter()
-    doc = build_suite(frf, log=lambda m: None, reuse=False)
+    doc = build_suite(frf, log=lambda m: None, reuse=quick)
     t_design = time.perf_counter() - t0
     path = work / "suite.json"
     write_suite(doc, path)
+    if quick:
+        return path, {"measure_s": None, "design_s": None}
     return path, {"measure_s": t_measure, "design_s": t_design}
 
 
@@ -67,8 +70,13 @@ def bench_pipeline(suite_path: Path, times: dict, quick: bool) -> list[dict]:
     from sim.table3 import run_table3_cases, table3_cases
     from generator.core.suitefile import load_suite
 
-    rows = [{"name": "pipeline: measure (6 amplitudes)", "unit": "s (2 workers)", **_stats([times["measure_s"]])},
-            {"name": "pipeline: design A-F", "unit": "s (2 workers)", **_stats([times["design_s"]])}]
+    rows = []
+    for name, key in (("pipeline: measure (6 amplitudes)", "measure_s"), ("pipeline: design A-F", "design_s")):
+        if times[key] is None:
+            rows.append({"name": name, "unit": "s (2 workers)",
+                         "skipped": "--quick: taken from the artefact store, not timed (run `hydracam bench` for it)"})
+        else:
+            rows.append({"name": name, "unit": "s (2 workers)", **_stats([times[key]])})
     if quick:
         rows.append({"name": "pipeline: table3", "unit": "s", "skipped": "--quick: run `hydracam bench` for it"})
         return rows

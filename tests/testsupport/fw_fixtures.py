@@ -180,16 +180,15 @@ def python_closed_loop(ctrl, table, n: int, scale: float = 1.0):
 
 # --- the C build, closed around the linear plant -------------------------------------------------
 import functools  # noqa: E402
-import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 
 @functools.lru_cache(maxsize=None)
 def host_library(target: str = "host", config: tuple = ()) -> Path:
-    """Build once per test process (tmp dir); HostFirmware copies the .so, so instances are independent."""
-    from generator.codegen.render import build_host_library
-    out = Path(tempfile.mkdtemp(prefix=f"hcfw-{target}-"))
-    return build_host_library(make_model(), out, target, dict(config))
+    """The hand-made model's host library, from the artefact store (built once for every test
+    process); HostFirmware copies the .so, so instances are independent."""
+    from generator.codegen.toolchain import stored_host_library
+    return stored_host_library(make_model(), target, dict(config))
 
 
 def c_closed_loop(fw, n: int, events=None, mismatch: bool = True):
