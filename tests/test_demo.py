@@ -1,4 +1,4 @@
-"""The main job end to end (about 40 s on 2 cores): every stage, the report and its figures."""
+"""The main job end to end: every stage, the report and its figures; a second run from the store."""
 import json
 import re
 
@@ -11,7 +11,7 @@ FIGURES = {"fig2_frf.png", "fig3_models.png", "fig4_uncertainty.png", "fig5_sens
            "fig10_errors.png", "fig_snom.png"}
 
 
-def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys):
+def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys, monkeypatch):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out)]) == 0
     text = capsys.readouterr().out
@@ -32,7 +32,19 @@ def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys):
     assert [r["target"] for r in json.loads((out / "firmware.json").read_text())] == ["host", "generic-f32", "cortex-m4f"]
     for target in ("host", "generic-f32"):
         assert (out / f"fw-{target}" / "hc_ctrl.c").exists()
+    # a second demo reuses every stage from the artefact store and says so, one line each, with
+    # the same results
+    assert main(["demo", "--out", str(tmp_path / "again")]) == 0
+    err = capsys.readouterr().err
+    for i, stage in enumerate(("measure", "design", "validate", "firmware", "table3"), 1):
+        assert re.search(rf"^\[{i}/6\] {stage}: reused from the store in ", err, re.M), (stage, err)
+    assert not re.search(r"^\[6/6\] report: reused", err, re.M)          # the report is written again
+    again = json.loads((tmp_path / "again" / "table3.json").read_text())
+    assert again["rows"] == t3["rows"]
+    assert (tmp_path / "again" / "suite.json").read_text() == (out / "suite.json").read_text()
     # each stage is its own subcommand: designing from the demo's FRF file gives the demo's suite
+    # (designed again, not taken from the store)
+    monkeypatch.setenv("HYDRACAM_REUSE", "0")
     assert main(["design", "--frf", str(out / "frf.csv"), "--out", str(tmp_path / "suite.json")]) == 0
     assert (json.loads((tmp_path / "suite.json").read_text())["content_hash"]
             == json.loads((out / "suite.json").read_text())["content_hash"])

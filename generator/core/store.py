@@ -14,7 +14,7 @@ into it; a process killed half-way leaves only a dot-folder that no lookup reads
 old ones).  Two processes making the same entry take a file lock, so the second waits and reuses
 the first one's output (pytest-xdist workers share one design this way).  A lookup checks every
 file against the manifest; an entry that fails (truncated, edited, missing file) is removed and
-made again.
+made again.  HYDRACAM_REUSE=0 makes every stage again (and replaces its entry).
 
 Typical use::
 

@@ -116,7 +116,8 @@ def prepare(c: Campaign) -> Inputs:
 
 def prebuild(inp: Inputs, c: Campaign) -> None:
     """Compile the firmware + rig library of each scale once, before the workers start (on one
-    machine they share build/emu; workers elsewhere build their own on first use)."""
+    machine they share the artefact store's emu entries; workers elsewhere build their own on first
+    use)."""
     from sim.emulator import case_library
     for scale in c.scales:
         case_library(inp.suite, inp.cam, c.rpm, inp.rig, scale, supervision=c.supervision)
