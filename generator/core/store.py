@@ -186,6 +186,8 @@ def source_digest(*modules: str) -> str:
     (transitively) and the data files those read (C sources, templates, rig files)."""
     h = hashlib.sha256()
     for m in module_closure(*modules):
+        if m == __name__:
+            continue                        # the store itself makes no artefact's content
         path = _module_file(m)
         _feed(h, m)
         _feed(h, path.read_bytes())
