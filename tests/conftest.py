@@ -23,12 +23,14 @@ TIERS = {
         metrics metrics_long nominal pil_protocol protocol records repetitive rig_air rig_params
         rig_physics rig_eval steady store supervisor_bulk_decode supervisor_decoder supervisor_desk
         verdicts zpetc firmware_build firmware_host firmware_select firmware_switch firmware_scale_ff
-        firmware_scale_rate firmware_perf firmware_safety cli_errors bad_inputs cam_checks""",
+        firmware_scale_rate firmware_perf firmware_safety cli_errors bad_inputs cam_checks conditions
+        docs_render""",
     "integration": """emulator_batch emulator_realtime fault_injection_rig firmware_switch_rig firmware_fuzz
         pil rig_frf rig_margin rig_variants rpm suite report tracking_cli validate_cli campaign_run
-        supervisor_app supervisor_identity supervisor_kill supervisor_live supervisor_bench bench""",
+        supervisor_app supervisor_identity supervisor_kill supervisor_live supervisor_bench bench
+        firmware_instance verify_gate""",
     "acceptance": """firmware_auto_ramp firmware_auto_ramp_rigs supervisor_scale_ramp supervisor_socket
-        pil_supervisor demo""",
+        pil_supervisor demo docs_figures verdicts_rig verify_run""",
 }
 MODULE_TIER = {f"test_{m}": tier for tier, mods in TIERS.items() for m in mods.split()}
 DESIGN_FIXTURES = {"default_frf", "default_frf_csv", "default_suite", "default_suite_file"}

@@ -1,4 +1,4 @@
-"""The main job end to end: every stage, the report and its figures; a second run from the store."""
+"""The main job end to end (its time on this machine: docs/benchmarks.md, from build/demo/report.json): every stage, the report and its figures; a second run from the store."""
 import json
 import re
 

@@ -112,7 +112,7 @@ def test_cam_tracking_in_c_chunks_is_the_host_loop_bit_for_bit(default_suite):
     """Emulator.track_cam (one C call for many chunks, the ramp tests' engine) makes exactly the
     calls a Python loop of track() + read_tx() makes: the same error, scale and controller, to
     the bit, through a scale ramp the board makes itself (controller F, board defaults)."""
-    from generator.codegen import protocol as pr
+    from generator.core import wire as pr
     from generator.core.cam import CamReference
     from sim.rigparams import load_rig
     rig, cam = load_rig(), CamReference()
@@ -127,10 +127,10 @@ def test_cam_tracking_in_c_chunks_is_the_host_loop_bit_for_bit(default_suite):
         return emu
     py, e_py, sc_py, ctl_py = board(), [], [], []
     for j in range(n_chunks):
-        s_now = py.lib.hc_signals().cam_scale
+        s_now = py.sig.cam_scale
         rec = py.track(s_now * table[(j * chunk + 1 + np.arange(chunk)) % cam.n])
         e_py.append(rec["r_m"] - rec["y_m"])
-        sig = py.lib.hc_signals()
+        sig = py.sig
         sc_py.append(sig.cam_scale)
         ctl_py.append(sig.controller)
         py.read_tx()
@@ -143,4 +143,4 @@ def test_cam_tracking_in_c_chunks_is_the_host_loop_bit_for_bit(default_suite):
     assert np.array_equal(np.r_[first["scale"], rest["scale"]], sc_py)
     assert list(np.r_[first["controller"], rest["controller"]]) == ctl_py
     assert sc_py[0] < 0.25 and sc_py[-1] > 0.85            # the ramp happened inside the compared run
-    assert py.lib.hc_emu_status_get().ticks == c.lib.hc_emu_status_get().ticks == n_chunks * chunk
+    assert py.ticks == c.ticks == n_chunks * chunk

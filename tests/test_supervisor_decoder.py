@@ -7,7 +7,7 @@ collision of a corrupted frame (probability 2^-16 each) cannot make the test fla
 """
 from hypothesis import given, settings, strategies as st
 
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 from testsupport.frames import _flip, _frame, ops
 
 @settings(max_examples=150, derandomize=True, deadline=None)

@@ -24,7 +24,9 @@ STAGES = (
     "generator.cli.demo:register",
     "generator.cli.bench:register",
     "generator.cli.campaign:register",
+    "generator.cli.verify:register",
     "generator.cli.pil:register",
+    "generator.cli.docs:register",
 )
 
 

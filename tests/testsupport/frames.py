@@ -2,7 +2,7 @@
 garbage): the plans of the decoder property tests (test_supervisor_decoder, test_supervisor_bulk_decode)."""
 from hypothesis import strategies as st
 
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 
 REC = {"ref_m": 1e-3, "pos_counts": 5, "err_m": 1e-6, "v3m_m": 0.0, "u_rc_m": 0.0, "u_ff_m": 0.0,
        "controller": 1, "plugins": 3, "status": 0, "faults": 0}

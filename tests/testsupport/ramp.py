@@ -2,7 +2,7 @@
 the board, the ramp run, the scale bands and the two criteria (see test_firmware_auto_ramp)."""
 import numpy as np
 
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 from generator.core.cam import CamReference
 
 SETTLE_REVS = 50              # at scale 0.1 before the ramp
@@ -84,17 +84,17 @@ def run_ramp(board, first_command: bytes, seed: int = 0) -> dict:
             scale[j:j + done], ctl[j:j + done] = out["scale"], out["controller"]
             assert out["reason"] == 0, f"run ended in chunk {j + done} (tick {(j + done) * CMD_TICKS}): reason {out['reason']}"
             assert done == stop - j, (f"fault {em.fault_name(int(out['faults'][-1]))} by tick {(j + done + 1) * CMD_TICKS} "
-                                      f"(scale {emu.lib.hc_signals().cam_scale:.3f}, controller {emu.lib.hc_signals().controller})")
+                                      f"(scale {emu.sig.cam_scale:.3f}, controller {emu.sig.controller})")
             j = stop
             continue
         if j in commands:
             emu.command(commands[j])
-        s_now = emu.lib.hc_signals().cam_scale
+        s_now = emu.sig.cam_scale
         r_next = s_now * table[(k0 + 1 + np.arange(CMD_TICKS)) % n_rev]
         rec = emu.track(r_next)
         assert rec["ticks"] == CMD_TICKS, f"run ended at tick {k0 + rec['ticks']}: reason {rec['reason']}"
         e[k0:k0 + CMD_TICKS] = rec["r_m"] - rec["y_m"]
-        sig = emu.lib.hc_signals()
+        sig = emu.sig
         scale[j], ctl[j] = sig.cam_scale, sig.controller
         assert sig.faults == 0, (f"fault {em.fault_name(sig.faults)} by tick {k0 + CMD_TICKS} (scale "
                                  f"{sig.cam_scale:.3f}, controller {sig.controller})")

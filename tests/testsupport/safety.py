@@ -3,7 +3,7 @@ actuator and command events injected tick by tick (test_firmware_safety on the l
 test_fault_injection_rig on the nonlinear rig)."""
 import numpy as np
 
-from generator.codegen import protocol as pr
+from generator.core import wire as pr
 from generator.codegen import render as fw
 from testsupport import fw_fixtures as fx
 
