@@ -27,6 +27,7 @@ STAGES = (
     "generator.cli.verify:register",
     "generator.cli.pil:register",
     "generator.cli.docs:register",
+    "generator.cli.calibrate:register",
 )
 
 
