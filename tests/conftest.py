@@ -24,13 +24,13 @@ TIERS = {
         rig_physics rig_eval steady store supervisor_bulk_decode supervisor_decoder supervisor_desk
         verdicts zpetc firmware_build firmware_host firmware_select firmware_switch firmware_scale_ff
         firmware_scale_rate firmware_perf firmware_safety cli_errors bad_inputs cam_checks conditions
-        docs_render""",
+        docs_render rig_integrator""",
     "integration": """emulator_batch emulator_realtime fault_injection_rig firmware_switch_rig firmware_fuzz
         pil rig_frf rig_margin rig_variants rpm suite report tracking_cli validate_cli campaign_run
         supervisor_app supervisor_identity supervisor_kill supervisor_live supervisor_bench bench
-        firmware_instance verify_gate""",
+        firmware_instance verify_gate calibrate firmware_stop_points realtime_operator supervisor_operator""",
     "acceptance": """firmware_auto_ramp firmware_auto_ramp_rigs supervisor_scale_ramp supervisor_socket
-        pil_supervisor demo docs_figures verdicts_rig verify_run""",
+        pil_supervisor demo docs_figures verdicts_rig verify_run calibrate_roundtrip""",
 }
 MODULE_TIER = {f"test_{m}": tier for tier, mods in TIERS.items() for m in mods.split()}
 DESIGN_FIXTURES = {"default_frf", "default_frf_csv", "default_suite", "default_suite_file"}

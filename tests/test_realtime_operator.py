@@ -30,7 +30,7 @@ from supervisor.app import SupervisorApp
 from supervisor.decode import records_array
 from supervisor.link import SerialLink
 from supervisor.recording import read_recording, split_events
-from sv_pilot import realtime_board, until as _until
+from testsupport.sv_pilot import realtime_board, until as _until
 
 pytestmark = pytest.mark.filterwarnings("ignore::ResourceWarning")
 

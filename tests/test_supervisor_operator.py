@@ -17,7 +17,7 @@ from generator.core import wire as pr
 from supervisor.app import SupervisorApp
 from supervisor.link import LinkDown, ReplayLink
 from supervisor.recording import Recorder
-from sv_pilot import text as _text, until as _until
+from testsupport.sv_pilot import text as _text, until as _until
 
 pytestmark = pytest.mark.filterwarnings("ignore::ResourceWarning")
 
