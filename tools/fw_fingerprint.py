@@ -66,7 +66,8 @@ def emulator_cases(suite: dict) -> dict:
 
 
 def switching(suite: dict, tmp: Path) -> dict:
-    from generator.codegen import fwmodel, protocol as pr, render as fw
+    from generator.codegen import fwmodel, render as fw
+    from generator.core import wire as pr
     from generator.core.cam import CamReference
     from sim.rig import Rig
     n, settle = 200, 20 * 200
