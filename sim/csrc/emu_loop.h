@@ -41,6 +41,12 @@ void hc_emu_init(const hc_rig_params *p, uint64_t seed, uint32_t master_step, ui
 int64_t hc_emu_track(int64_t n, const double *r_next, double divergence_m,
                      double *r_m, double *y_m, double *v_m, int32_t *reason);
 
+/* hc_emu_track with the master's reading given tick by tick: master[k] is what the firmware reads
+ * at tick k (any master motion: generator.core.master.MasterProfile.counts); r_next[k] is the
+ * reference the divergence rule compares the encoder after tick k with. */
+int64_t hc_emu_track_master(int64_t n, const uint32_t *master, const double *r_next, double divergence_m,
+                            double *r_m, double *y_m, double *v_m, int32_t *reason);
+
 /* Run n ticks with nothing recorded (real-time chunks); returns the total ticks since init. */
 uint64_t hc_emu_run(uint32_t n);
 
