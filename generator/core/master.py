@@ -217,7 +217,10 @@ def load_master_csv(path) -> MasterProfile:
     if cols[1] == "rpm":
         if np.any(v <= 0):
             raise InputError(f"{path}: row {rows[int(np.argmax(v <= 0))][0]}: speed must be > 0 r/min")
-        rev = np.r_[0.0, np.cumsum(0.5 * (v[1:] + v[:-1]) / 60.0 * np.diff(t))]
+        tf = np.union1d(t, np.arange(0.0, t[-1], TICK_S))     # speed linear between rows: integrate per tick
+        vf = np.interp(tf, t, v)
+        rev = np.r_[0.0, np.cumsum(0.5 * (vf[1:] + vf[:-1]) / 60.0 * np.diff(tf))]
+        t = tf
     else:
         rev = (v - v[0]) / 360.0
         back = np.flatnonzero(np.diff(rev) <= 0)

@@ -1,0 +1,145 @@
+"""Electronic camming at any master speed (issue 29, docs/camming.md): the stored plug-ins serve
+every N, master profiles, the fractional-period memory and its master-lag block, the speed range,
+and the speed sweep, ripple and fault of the generated firmware on the rig (C engine)."""
+import json
+
+import numpy as np
+import pytest
+
+from generator.core.errors import InputError
+from generator.core.master import (SPEED_RANGE_RPM, check_speed, constant, load_master_csv, parse_master,
+                                   ticks_per_rev)
+from generator.reference.blocks import MasterLag, RepetitiveController, lag_weights
+
+
+def test_plugins_at_another_n_are_the_suites_own_design(default_suite):
+    from generator.design.plugins import plugins_for_n
+    entry = default_suite["controllers"]["F"]
+    stored = entry["plugins"]["rc"]
+    for n in (240, 2000 / 9):                       # 500 r/min and 540 r/min (not a whole number)
+        rc = plugins_for_n(entry, n)["rc"]
+        assert rc["n"] == n
+        assert {k: v for k, v in rc.items() if k != "n"} == {k: v for k, v in stored.items() if k != "n"}
+
+
+def test_master_profiles_and_their_counts(tmp_path):
+    c = constant(600.0).counts(0, 400, 12800)
+    assert np.array_equal(c, (64 * np.arange(400)) % 12800)          # the paper's master, exactly
+    ramp = parse_master("ramp:300:600:10:2")
+    t = np.array([0.0, 1.9, 7.0, 12.5, 20.0])
+    assert np.allclose(ramp.rpm(t), [300, 300, 450, 600, 600], atol=1e-3)
+    assert np.all(np.diff(ramp.rev(np.linspace(0, 20, 2001))) > 0)
+    rip = parse_master("ripple:600:0.02:5")
+    assert rip.speed_bounds(1.0) == pytest.approx((588.0, 612.0))
+    assert rip.rpm(np.array([0.05]))[0] == pytest.approx(612.0, rel=1e-6)   # sin peak at 1/(4 f)
+    step = parse_master("step:300:600:1")
+    assert step.rpm(np.array([0.5, 1.5])) == pytest.approx([300.0, 600.0])
+    p = tmp_path / "m.csv"
+    p.write_text("time_s,rpm\n0,600\n1,600\n2,300\n")
+    prof = load_master_csv(p)
+    assert prof.rev(np.array([1.0]))[0] == pytest.approx(10.0)
+    assert prof.speed_bounds(2.0)[0] == pytest.approx(300.0, rel=2e-3)
+    for bad in ("ramp:300:600", "ripple:600:0.7:2", "fast", "-5", "step:300:0:1"):
+        with pytest.raises(InputError):
+            parse_master(bad)
+    bad_csv = tmp_path / "b.csv"
+    bad_csv.write_text("time_s,angle_deg\n0,0\n1,10\n1,20\n")
+    with pytest.raises(InputError, match="time must ascend"):
+        load_master_csv(bad_csv)
+    with pytest.raises(InputError, match="speed range"):
+        check_speed(200.0, 600.0)
+    check_speed(*SPEED_RANGE_RPM)
+
+
+def test_lag_interpolator_is_passive_and_exact_for_cubics():
+    w = np.linspace(0, np.pi, 1001)
+    for f in (0.0, 0.1, 0.25, 0.5, 0.75, 0.99):
+        for pts in (2, 4):
+            h = sum(c * np.exp(1j * w * o) for o, c in lag_weights(f, pts))
+            assert np.max(np.abs(h)) <= 1 + 1e-12          # condition (18)'s level is not raised
+        poly = lambda t: 0.3 - 1.2 * t + 0.7 * t ** 2 - 0.05 * t ** 3
+        assert sum(c * poly(o) for o, c in lag_weights(f, 4)) == pytest.approx(poly(-f), abs=1e-12)
+    assert lag_weights(0.0, 4) == [(0, 1.0)]
+
+
+def test_master_lag_holds_the_period_of_a_speed_that_is_no_whole_number_of_ticks():
+    cpr = 64 * 2048
+    ml = MasterLag(cpr, ticks_per_rev(900), ticks_per_rev(250), 222)
+    lags = np.array([ml.step(x) for x in constant(540.0).counts(0, 3000, cpr)])
+    after = lags[300:]
+    assert np.all(np.abs(after - 2000 / 9) < 2e-3)
+    assert np.unique(after).size == 1                  # held: the count jitter does not reach the memory
+    ml = MasterLag(12800, ticks_per_rev(900), ticks_per_rev(250), 200)
+    assert {ml.step(x) for x in constant(600.0).counts(0, 1000, 12800)} == {200.0}
+
+
+def _memory_loop(rc_design, lag, interp, revs=40):
+    """The memory against the nominal closed loop: e = d - T_o u_rc, d periodic with period lag."""
+    c = RepetitiveController(rc_design, n_max=480, interp=interp)
+    c.set_lag(lag)
+    b = np.r_[np.zeros(rc_design.d), rc_design.b_cl]
+    a = rc_design.a_cl
+    n = int(revs * lag)
+    k = np.arange(n)
+    d = sum(np.sin(2 * np.pi * h * k / lag + h) / h for h in range(1, 27)) * 1e-4
+    uh, yh, e = np.zeros(b.size), np.zeros(a.size - 1), np.zeros(n)
+    for i in range(n):
+        y = (b[1:] @ uh[:-1] - a[1:] @ yh) / a[0]
+        e[i] = d[i] - y
+        uh = np.r_[c.step(e[i]), uh[:-1]]
+        yh = np.r_[y, yh[:-1]]
+    return np.sqrt(np.mean(e[-int(lag) * 3:] ** 2)), np.sqrt(np.mean(d ** 2))
+
+
+def test_fractional_memory_learns_a_period_of_no_whole_number_of_ticks(default_suite):
+    """Cubic Lagrange learns a 222.22-tick period nearly as well as the whole-tick memory learns
+    222 (the choice of docs/camming.md); linear interpolation leaves several times more."""
+    from generator.reference.controllers import plugin_designs
+    rc, _ = plugin_designs(default_suite["controllers"]["F"], 222)
+    whole, d = _memory_loop(rc, 222.0, 4)
+    cubic, _ = _memory_loop(rc, 2000 / 9, 4)
+    linear, _ = _memory_loop(rc, 2000 / 9, 2)
+    print(f"residual RMS / disturbance RMS: whole {whole / d:.2e}, cubic {cubic / d:.2e}, linear {linear / d:.2e}")
+    assert cubic < 0.01 * d and cubic < 1.5 * whole
+    assert linear > 2 * cubic
+
+
+def test_track_refuses_a_speed_outside_the_range(default_suite_file, capsys):
+    from generator import cli
+    assert cli.main(["track", "--suite", str(default_suite_file), "--controller", "F", "--rpm", "1000"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "speed range 250-900 r/min" in err[0]
+    assert cli.main(["track", "--suite", str(default_suite_file), "--controller", "F", "--rpm", "540"]) == 2
+    assert "--engine c" in capsys.readouterr().err
+
+
+def test_board_faults_when_the_master_leaves_the_speed_range(default_suite):
+    """A step to 1000 r/min (beyond the build's 900): the board latches MASTER_SPEED."""
+    from sim.emulator import MasterRun
+    from sim.tracking import TrackingCase
+    run = MasterRun(default_suite, TrackingCase("F", 0.1), parse_master("step:600:1000:0.3"))
+    _, why = run.run_ticks(1200)
+    assert why == "fault: MASTER_SPEED"
+    assert 0.3 < run.k * run.emu.dt < 0.45                  # within a revolution of the step
+
+
+SWEEP_RPM = tuple(range(250, 901, 50))
+
+
+@pytest.mark.acceptance
+@pytest.mark.parametrize("scale", (1.0, 0.1))
+def test_speed_sweep_error_does_not_rise_as_the_master_slows(default_suite, scale, tmp_path):
+    """F at 250-900 r/min in 50 r/min steps (8 of the 14 are no whole number of ticks a
+    revolution), C engine: every speed runs, and each speed's RMS is at most 1.1x the next faster
+    one's plus two standard errors of the five-revolution means."""
+    from sim.emulator import run_master_case_c
+    from sim.tracking import TrackingCase
+    rows = []
+    for rpm in SWEEP_RPM:
+        res = run_master_case_c(default_suite, TrackingCase("F", scale), constant(float(rpm)))
+        assert not res["unstable"], (rpm, res["reason"])
+        m = res["metrics"]
+        rows.append((rpm, m["rms_um"], m["rms_std_um"] / np.sqrt(5), m["max_um"]))
+    print(json.dumps(rows))
+    for (r0, rms0, se0, _), (r1, rms1, se1, _) in zip(rows, rows[1:]):
+        assert rms0 <= 1.1 * rms1 + 2 * (se0 + se1), (r0, rms0, r1, rms1)
