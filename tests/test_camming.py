@@ -104,6 +104,35 @@ def test_fractional_memory_learns_a_period_of_no_whole_number_of_ticks(default_s
     assert linear > 2 * cubic
 
 
+def test_memory_follows_a_rippling_master(default_suite):
+    """The period from the master-lag block (2 % ripple at 2 Hz, counts of a 131072-count master):
+    the memory against the nominal F loop learns a disturbance periodic in the master's angle to
+    under 3 % of it (1.65 % measured; 0.21 % at constant speed).  With 1/B^+ run after the read
+    (the realisation before this change) the same loop diverged on the rig within 0.12 s."""
+    from generator.reference.controllers import plugin_designs
+    rc, _ = plugin_designs(default_suite["controllers"]["F"], 200)
+    prof = parse_master("ripple:600:0.02:2")
+    cpr = 64 * 2048
+    c = RepetitiveController(rc, n_max=481)
+    ml = MasterLag(cpr, ticks_per_rev(900), ticks_per_rev(250), 200)
+    b = np.r_[np.zeros(rc.d), rc.b_cl]
+    a = rc.a_cl
+    n = 6000
+    th = prof.rev(np.arange(n) * 0.5e-3)
+    counts = prof.counts(0, n, cpr)
+    d = sum(np.sin(2 * np.pi * h * th + h) / h for h in range(1, 27)) * 1e-4
+    uh, yh, e = np.zeros(b.size), np.zeros(a.size - 1), np.zeros(n)
+    for i in range(n):
+        c.set_lag(ml.step(counts[i]))
+        y = (b[1:] @ uh[:-1] - a[1:] @ yh) / a[0]
+        e[i] = d[i] - y
+        uh = np.r_[c.step(e[i]), uh[:-1]]
+        yh = np.r_[y, yh[:-1]]
+    tail = np.sqrt(np.mean(e[-2000:] ** 2)) / np.sqrt(np.mean(d ** 2))
+    print(f"ripple residual / disturbance RMS: {tail:.3g}")
+    assert tail < 0.03
+
+
 def test_track_refuses_a_speed_outside_the_range(default_suite_file, capsys):
     from generator import cli
     assert cli.main(["track", "--suite", str(default_suite_file), "--controller", "F", "--rpm", "1000"]) == 2

@@ -173,7 +173,7 @@ def _sizes(model: dict) -> dict:
 
     def rc_size(rc) -> int:        # the longest period of the speed range, its tail, the interpolator's 2 + 1
         tail = max(len(rc["g_taps"]) - 1 - rc["g_lead"], len(rc["q_taps"]) - 1 - rc["q_lead"], 0)
-        return max(rc["size"], int(math.ceil(mb["lag_max"])) + tail + 3)
+        return max(rc["size"], int(math.ceil(mb["lag_max"])) + tail + 3, len(rc["g_taps"]))
     return {"max_stages": max(len(c["sos"]) for c in cs), "rc_n": ns.pop(),
             "rc_size": max(rc_size(c["rc"]) for c in cs), "rc_full": max(c["rc"]["size"] for c in cs),
             "p_max": max(c["ff"]["p"] for c in cs),

@@ -182,13 +182,16 @@ class RepetitiveController:
 
     Causal form.  With s[k] = v[k] + e[k] kept in memory,
         v[k]    = sum_i q_i s[k - N - i]                 (i = -h..h)
-        u_rc[k] = sum_j g_j s[k - N - j]                 (g = M * Q, j = -L..J)
-    so v = Q z^-N (v + e) and u_rc = M v.  Every index is <= k - N + L < k, so nothing at time k
-    is needed: step(e[k]) first computes u_rc[k] and v[k] from memory, then stores s[k].
-    With a split design (B^+ != 1), u_rc then runs through 1/B^+(z^-1), a stable recursion on the
-    past outputs (B^+ monic, its zeros inside the unit circle by construction).
-    State: one circular buffer of N + J samples (J = non-negative tail of M Q; s older than k - N),
-    zero at reset (the controller starts with no learned correction).
+        u_rc[k] = y[k - N],  y[j] = sum_i g_i s[j + L - i] / B^+(z^-1)   (g = M * Q, lead L)
+    so v = Q z^-N (v + e) and u_rc = M v.  Every index read is <= k - N + L < k: step(e[k]) first
+    reads u_rc[k] and v[k] from memory, then stores s[k] and the output stream's y[k - L] (the
+    FIR g on the newest samples, then the 1/B^+ recursion of a split design on y's own past).
+    The output stream is filtered in write time and only *read* at the period N: for a constant
+    whole-tick N this is the same arithmetic as running 1/B^+ on the read dots (u[k] = y[k - N]
+    term by term); for a period that follows the master (set_lag, fractional and time-varying)
+    the slow recursion (1/B^+ DC gain up to 2e6) never sees the read's interpolation or its
+    variation, which made the loop diverge when it ran after the read.
+    State: the memory s and the stream y, each a circular buffer of `size` samples, zero at reset.
     """
 
     def __init__(self, des: RepetitiveDesign, n_max: float | None = None, interp: int = 4):
@@ -206,15 +209,16 @@ class RepetitiveController:
         self.interp = int(interp)
         n_top = max(float(des.n), float(n_max or 0.0))
         if float(des.n).is_integer() and n_top == des.n:
-            self.size = int(des.n) + self._tail       # a whole-tick period: the paper's memory
+            self.size = max(int(des.n) + self._tail, g.size)     # a whole-tick period: the paper's memory
         else:
-            self.size = int(math.ceil(n_top)) + self._tail + LAG_EXTRA_SLOTS
+            self.size = max(int(math.ceil(n_top)) + self._tail + LAG_EXTRA_SLOTS, g.size)
+        self._bp = [float(x) for x in des.b_plus[1:]]
         self.reset()
 
     def reset(self) -> None:
         self._buf = np.zeros(self.size)
+        self._y = np.zeros(self.size)                  # y[j] at slot j % size
         self._k = 0                                    # sample counter (write position = k % size)
-        self._u_hist = [0.0] * (self.des.b_plus.size - 1)   # u_rc[k-1], u_rc[k-2], ... for 1/B^+
         self.set_lag(self.des.n)
 
     def set_lag(self, lag: float) -> None:
@@ -241,14 +245,24 @@ class RepetitiveController:
             acc += w * float(taps @ self._buf[(base + off) % self.size])
         return acc
 
+    def _read_y(self) -> float:
+        j = self._k - self._lag
+        if len(self._lag_w) == 1:
+            return float(self._y[j % self.size])
+        acc = 0.0
+        for off, w in self._lag_w:
+            acc += w * float(self._y[(j + off) % self.size])
+        return acc
+
     def step(self, e: float) -> float:
-        u = self._taps_dot(self._g, self._g_lead)
-        if self._u_hist:                               # u_rc = (g * s) / B^+(z^-1), B^+ monic
-            bp = self.des.b_plus
-            u -= sum(float(bp[i + 1]) * self._u_hist[i] for i in range(len(self._u_hist)))
-            self._u_hist = [u] + self._u_hist[:-1]
+        u = self._read_y()
         v = self._taps_dot(self._q, self._q_lead)
         self._buf[self._k % self.size] = v + float(e)
+        j = self._k - self._g_lead                     # y[j] = sum_i g_i s[k - i], then 1/B^+
+        y = float(self._g @ self._buf[(self._k - np.arange(self._g.size)) % self.size])
+        if self._bp:
+            y -= sum(b * float(self._y[(j - 1 - i) % self.size]) for i, b in enumerate(self._bp))
+        self._y[j % self.size] = y
         self._k += 1
         return u
 
