@@ -172,3 +172,71 @@ def test_speed_sweep_error_does_not_rise_as_the_master_slows(default_suite, scal
     print(json.dumps(rows))
     for (r0, rms0, se0, _), (r1, rms1, se1, _) in zip(rows, rows[1:]):
         assert rms0 <= 1.1 * rms1 + 2 * (se0 + se1), (r0, rms0, r1, rms1)
+
+
+@pytest.fixture(scope="module")
+def steady_600(default_suite):
+    from sim.emulator import run_case_c
+    from sim.tracking import TrackingCase
+    return run_case_c(default_suite, TrackingCase("F", 1.0))["metrics"]["rms_um"]
+
+
+@pytest.fixture(scope="module")
+def ripple_rms(default_suite):
+    from sim.emulator import run_master_case_c
+    from sim.tracking import TrackingCase
+    out = {}
+    for hz in (1, 2, 5):
+        res = run_master_case_c(default_suite, TrackingCase("F", 1.0), parse_master(f"ripple:600:0.02:{hz}"))
+        assert not res["unstable"], (hz, res["reason"])
+        out[hz] = res["metrics"]["rms_um"]
+    print({hz: round(v, 2) for hz, v in out.items()})
+    return out
+
+
+@pytest.mark.acceptance
+def test_ripple_runs_bounded(ripple_rms, steady_600):
+    """+-2 % master ripple at 1, 2 and 5 Hz: the loop stays bounded (it diverged within 0.12 s
+    before the output stream was moved ahead of the read); measured 3.4x / 4.4x / 7.6x the steady
+    RMS, under the 10x asserted here."""
+    for hz, rms in ripple_rms.items():
+        assert rms <= 10 * steady_600, (hz, rms, steady_600)
+
+
+@pytest.mark.acceptance
+@pytest.mark.xfail(strict=True, reason="issue 29's ripple criterion (RMS <= 1.5x steady) is not met: "
+                   "the speed-dependent part of the learned correction at harmonics 17-19 (170-190 Hz) "
+                   "is left as ripple sidebands (docs/camming.md)")
+def test_ripple_rms_within_one_and_a_half_of_steady(ripple_rms, steady_600):
+    assert max(ripple_rms.values()) <= 1.5 * steady_600
+
+
+@pytest.fixture(scope="module")
+def ramp_run(default_suite):
+    from sim.emulator import MasterRun
+    from sim.tracking import TrackingCase
+    prof = parse_master("ramp:300:600:10:10")          # 10 s at 300 r/min (50 revolutions) first
+    run = MasterRun(default_suite, TrackingCase("F", 1.0), prof)
+    rms = []
+    for _ in range(50 + 75 + 25):
+        e, why = run.run_revs(1)
+        assert not why, why
+        rms.append(float(np.sqrt(np.mean(e ** 2)) * 1e6))
+    end = int(round(prof.rev(np.array([20.0]))[0]))  # the ramp ends at revolution 125
+    return np.array(rms), end
+
+
+@pytest.mark.acceptance
+def test_ramp_300_to_600_is_bounded_and_settles(ramp_run, steady_600):
+    rms, end = ramp_run
+    print("through the ramp", rms[50:end + 1].max(), "after 15-20 revolutions", rms[end + 15:end + 20].mean())
+    assert rms[50:end + 1].max() < 25.0                      # 16.4 um measured at the top of the ramp
+    assert rms[end + 15:end + 20].mean() <= 1.25 * steady_600   # 1.14x measured
+
+
+@pytest.mark.acceptance
+@pytest.mark.xfail(strict=True, reason="issue 29: back within 10 % of steady state 20 revolutions after the "
+                   "ramp is not met (1.14x measured: the memory relearns slowly at k_r 0.5)")
+def test_ramp_back_within_ten_percent(ramp_run, steady_600):
+    rms, end = ramp_run
+    assert rms[end + 15:end + 20].mean() <= 1.1 * steady_600

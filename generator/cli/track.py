@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     master = master_profile(args, suite)
     if not whole_ticks(master):
         if args.engine != "c":
-            raise InputError(f"--engine python runs whole-tick revolutions only (120000 / rpm an integer); "
+            raise InputError(f"--engine python runs revolutions of a whole number of ticks only (120000 / rpm an integer); "
                              f"use --engine c for {master.label()}")
         if case.controller == BASELINE:
             raise InputError(f"the baseline {BASELINE} runs on the Python engine: give a whole-tick --rpm")
