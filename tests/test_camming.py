@@ -133,6 +133,22 @@ def test_memory_follows_a_rippling_master(default_suite):
     assert tail < 0.03
 
 
+@pytest.mark.parametrize("spec", ("540", "ripple:600:0.02:2"))
+def test_python_twin_and_generated_c_agree_off_whole_ticks(default_suite, spec):
+    """The Python reference (sim.tracking.PyMasterRun) and the generated C (sim.emulator.MasterRun)
+    at a speed of no whole number of ticks and under ripple: the same metrics (measured equal to
+    the printed digits, seed 0), asserted within 1 %."""
+    from sim.emulator import run_master_case_c
+    from sim.tracking import TrackingCase, run_master_case
+    case = TrackingCase("F", 1.0, settle_cycles=10)
+    c = run_master_case_c(default_suite, case, parse_master(spec))
+    p = run_master_case(default_suite, case, parse_master(spec))
+    assert not c["unstable"] and not p["unstable"], (c["reason"], p["reason"])
+    print(spec, {k: round(v, 3) for k, v in c["metrics"].items()})
+    for k in ("max_um", "rms_um", "c2c_um"):
+        assert abs(c["metrics"][k] - p["metrics"][k]) <= 0.01 * c["metrics"][k], k
+
+
 def test_track_refuses_a_speed_outside_the_range(default_suite_file, capsys):
     from generator import cli
     assert cli.main(["track", "--suite", str(default_suite_file), "--controller", "F", "--rpm", "1000"]) == 2
