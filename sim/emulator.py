@@ -407,29 +407,36 @@ linearly, and 2048 points keep that within 0.3 um of the band-limited lobe at fu
 (h^2 / 8 max|x''| with h = 2 pi / 2048, x'' = 0.25 m/rad^2)."""
 
 
-def master_library(suite: dict, cam_profile_m, master, rig_params, scale: float = 1.0, names=None,
-                   supervision: str = "reference", interp: int | None = None):
-    """(library, model, table) for a run with this master profile (generator.core.master): the
-    per-speed table of case_library when the master is a constant whose revolution is a whole
-    number of ticks (one table point a tick, as the paper's runs), else the dense table."""
+def master_model(suite: dict, cam_profile_m, master, rig_params, scale: float = 1.0, names=None,
+                 supervision: str = "reference", interp: int | None = None) -> tuple[dict, dict, np.ndarray]:
+    """(firmware model, batch configuration, cam table) for a run with a master profile on the
+    dense table (any engine that runs the generated firmware: this emulator, PIL)."""
     from generator.codegen.fwmodel import MEMORY_INTERP, build_firmware_model
     from generator.core.cam import fourier_resample, synth_cam
     from generator.core.master import ticks_per_rev
+    base = synth_cam(200) if cam_profile_m is None else np.asarray(cam_profile_m, float)
+    table = fourier_resample(base, DENSE_TABLE_N)
+    n_int = int(round(ticks_per_rev(master.rpm0)))
+    model = build_firmware_model(_suite_for_n(suite, n_int), controller_names(suite, names), table,
+                                 suite_hash=str(suite.get("content_hash", "unhashed")), n_per_rev=n_int,
+                                 interp=MEMORY_INTERP if interp is None else int(interp))
+    cfg = batch_config_supervised(rig_params.values["encoder_resolution"], table.size, scale, supervision)
+    return model, cfg, table
+
+
+def master_library(suite: dict, cam_profile_m, master, rig_params, scale: float = 1.0, names=None,
+                   supervision: str = "reference", interp: int | None = None, target: str = "host"):
+    """(library, model, table) for a run with this master profile (generator.core.master): the
+    per-speed table of case_library when the master is a constant whose revolution is a whole
+    number of ticks (one table point a tick, as the paper's runs), else the dense table."""
+    from generator.core.master import ticks_per_rev
     n_nom = ticks_per_rev(master.rpm0)
-    if master.is_constant and abs(n_nom - round(n_nom)) < 1e-9 and interp is None:
+    if master.is_constant and abs(n_nom - round(n_nom)) < 1e-9 and interp is None and target == "host":
         lib, model = case_library(suite, cam_profile_m, master.rpm0, rig_params, scale, names=names,
                                   supervision=supervision)
         return lib, model, np.asarray(model["cam"]["table_m"])
-    base = synth_cam(200) if cam_profile_m is None else np.asarray(cam_profile_m, float)
-    table = fourier_resample(base, DENSE_TABLE_N)
-    n_int = int(round(n_nom))
-    suite_n = _suite_for_n(suite, n_int)
-    model = build_firmware_model(suite_n, controller_names(suite, names), table,
-                                 suite_hash=str(suite.get("content_hash", "unhashed")), n_per_rev=n_int,
-                                 interp=MEMORY_INTERP if interp is None else int(interp))
-    res = rig_params.values["encoder_resolution"]
-    cfg = batch_config_supervised(res, table.size, scale, supervision)
-    return build_library(model, cfg), model, table
+    model, cfg, table = master_model(suite, cam_profile_m, master, rig_params, scale, names, supervision, interp)
+    return build_library(model, cfg, target=target), model, table
 
 
 def angle_cycles(error_m: np.ndarray, rev: np.ndarray, r0: int, r1: int, m: int) -> np.ndarray:
@@ -445,7 +452,8 @@ class MasterRun:
     revolution (angle_cycles).  Every tick's error and angle are kept (err, rev)."""
 
     def __init__(self, suite: dict, case, master, rig_params=None, cam_profile_m=None,
-                 supervision: str = "reference", interp: int | None = None, m_per_rev: int | None = None):
+                 supervision: str = "reference", interp: int | None = None, m_per_rev: int | None = None,
+                 target: str = "host"):
         from generator.core.master import ticks_per_rev
 
         from .rigparams import load_rig
@@ -453,7 +461,7 @@ class MasterRun:
         plugins = firmware_case_plugins(suite, case)
         self.master = master
         lib, self.model, self.table = master_library(suite, cam_profile_m, master, self.params, case.scale,
-                                                     supervision=supervision, interp=interp)
+                                                     supervision=supervision, interp=interp, target=target)
         self.cpr = MASTER_COUNTS_PER_TICK * self.table.size
         self.emu = Emulator(lib, self.params, seed=case.seed, n_per_rev=self.table.size)
         self._check = configure(self.emu, self.emu.controller_names().index(case.controller), plugins)

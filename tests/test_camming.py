@@ -256,3 +256,25 @@ def test_ramp_300_to_600_is_bounded_and_settles(ramp_run, steady_600):
 def test_ramp_back_within_ten_percent(ramp_run, steady_600):
     rms, end = ramp_run
     assert rms[end + 15:end + 20].mean() <= 1.1 * steady_600
+
+
+@pytest.mark.acceptance
+def test_pil_ripple_case_agrees_with_the_emulator(default_suite):
+    """One ripple case (+-2 % at 2 Hz) through lock-step PIL (the Cortex-M4F image on QEMU) and
+    through the emulator's generic-f32 build, the target's arithmetic: RMS within 2 % (measured
+    equal: 19.2964 um both)."""
+    from sim import pil
+    from sim.emulator import MasterRun
+    from sim.steady import settle_and_record
+    from sim.tracking import TrackingCase
+    from generator.core.metrics import tracking_metrics
+    if pil.missing_tools():
+        pytest.skip(pil.missing_tools())
+    case = TrackingCase("F", 1.0, settle_cycles=10)
+    prof = parse_master("ripple:600:0.02:2")
+    res = pil.run_master_case_pil(default_suite, case, prof, timeout_s=10.0)
+    assert not res["unstable"], res["reason"]
+    run = MasterRun(default_suite, case, prof, target="generic-f32")
+    st = settle_and_record(run.run_revs, run.m, 10, 5)
+    host = tracking_metrics(st.error_m[-5 * run.m:], run.m, 5)
+    assert abs(res["metrics"]["rms_um"] - host["rms_um"]) <= 0.02 * host["rms_um"]
