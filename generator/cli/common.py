@@ -45,9 +45,10 @@ def master_profile(args, suite: dict):
 
     spec = getattr(args, "master", None)
     prof = parse_master(spec) if spec else constant(args.rpm)
-    if not prof.is_constant and getattr(args, "command", "track") not in ("track", "pil"):
-        raise InputError("--master: only `track --engine c` and lock-step `pil` run master profiles; "
-                         "give a constant --rpm")
+    batch = getattr(args, "command", "track") != "emulate" or getattr(args, "batch", False)
+    if not prof.is_constant and (getattr(args, "command", "track") not in ("track", "pil", "emulate") or not batch):
+        raise InputError("--master: `track --engine c`, `emulate --batch` and lock-step `pil` run master "
+                         "profiles; give a constant --rpm")
     t_end = max(prof.t0_s + prof.duration_s, prof.table_t_s[-1] if prof.table_t_s else 0.0, 1.0)
     lo, hi = prof.speed_bounds(t_end)
     check_speed(lo, hi, speed_range(suite), "--master" if spec else "--rpm")
