@@ -163,7 +163,9 @@ def test_board_faults_when_the_master_leaves_the_speed_range(default_suite):
     from sim.emulator import MasterRun
     from sim.tracking import TrackingCase
     run = MasterRun(default_suite, TrackingCase("F", 0.1), parse_master("step:600:1000:0.3"))
-    _, why = run.run_ticks(1200)
+    why = ""
+    while not why and run.k < 2000:
+        _, why = run.run_ticks(10)
     assert why == "fault: MASTER_SPEED"
     assert 0.3 < run.k * run.emu.dt < 0.45                  # within a revolution of the step
 
@@ -278,3 +280,35 @@ def test_pil_ripple_case_agrees_with_the_emulator(default_suite):
     st = settle_and_record(run.run_revs, run.m, 10, 5)
     host = tracking_metrics(st.error_m[-5 * run.m:], run.m, 5)
     assert abs(res["metrics"]["rms_um"] - host["rms_um"]) <= 0.02 * host["rms_um"]
+
+
+def _poly5_rows(angles_deg, amp_mm=4.7):
+    """lift = A (1 - cos th), with its slope and curvature per degree: a C-infinity periodic cam."""
+    th = np.radians(angles_deg)
+    k = np.pi / 180
+    return [(a, amp_mm * (1 - np.cos(t)), amp_mm * np.sin(t) * k, amp_mm * np.cos(t) * k * k)
+            for a, t in zip(angles_deg, th)]
+
+
+def test_poly5_cam_points_give_the_c2_profile(tmp_path):
+    from generator.core.cam import load_cam_file
+    rows = _poly5_rows([0, 40, 75, 150, 180, 250, 300, 360])          # non-equidistant, closed at 360
+    p = tmp_path / "xyva.csv"
+    p.write_text("angle_deg,lift_mm,vel_mm_per_deg,acc_mm_per_deg2\n"
+                 + "".join(f"{a:g},{x:.12g},{v:.12g},{c:.12g}\n" for a, x, v, c in rows))
+    x = load_cam_file(p, 720)
+    th = 2 * np.pi * np.arange(720) / 720
+    exact = 4.7e-3 * (1 - np.cos(th))
+    assert np.max(np.abs(x - exact)) < 2e-6                 # quintic segments of 25-75 deg: < 2 um
+    d2 = np.diff(np.r_[x, x[:2]], 2)                        # curvature continuous: no jump at the knots
+    assert np.max(np.abs(np.diff(d2))) < 1e-8
+    bad = tmp_path / "open.csv"
+    rows[-1] = (360, rows[0][1], rows[0][2], rows[0][3] + 1e-3)
+    bad.write_text("angle_deg,lift_mm,vel_mm_per_deg,acc_mm_per_deg2\n"
+                   + "".join(f"{a:g},{x:.12g},{v:.12g},{c:.12g}\n" for a, x, v, c in rows))
+    with pytest.raises(InputError, match="not C2-periodic: curvature"):
+        load_cam_file(bad, 200)
+    uneven = tmp_path / "points.csv"                        # non-equidistant master/slave points
+    ang = np.sort(np.r_[0.0, np.random.default_rng(0).uniform(1, 359, 140)])
+    uneven.write_text("angle_deg,lift_mm\n" + "".join(f"{a:.6f},{4.7 * (1 - np.cos(np.radians(a))):.9f}\n" for a in ang))
+    assert np.max(np.abs(load_cam_file(uneven, 200) - 4.7e-3 * (1 - np.cos(2 * np.pi * np.arange(200) / 200)))) < 2e-6

@@ -9,7 +9,9 @@ from generator.core.errors import InputError
 def add_inputs(p) -> None:
     p.add_argument("--suite", required=True, help="suite JSON written by `hydracam design`")
     p.add_argument("--rig", help="rig TOML (default: the embedded default rig)")
-    p.add_argument("--cam", help="cam profile CSV with header angle_deg,lift_mm (default: the synthesised lobe)")
+    p.add_argument("--cam", help="cam profile CSV: angle_deg,lift_mm points (equidistant or not), or "
+                                      "angle_deg,lift_mm,vel_mm_per_deg,acc_mm_per_deg2 points joined by "
+                                      "quintic segments (default: the synthesised lobe)")
     p.add_argument("--rpm", type=float, default=600.0,
                    help="master speed, r/min, any real value in the suite's speed range (250-900 by default); "
                         "a revolution that is not a whole number of ticks runs on the C engine")
@@ -23,7 +25,7 @@ def add_inputs(p) -> None:
 
 
 def read_inputs(args):
-    from generator.core.cam import load_cam_csv
+    from generator.core.cam import load_cam_file
     from generator.core.suitefile import load_suite
     from sim.rigparams import load_rig
 
@@ -31,7 +33,7 @@ def read_inputs(args):
     params = load_rig(args.rig) if args.rig else None
     master = master_profile(args, suite)
     n = _cam_points(master)
-    cam = load_cam_csv(args.cam, n) if args.cam else None
+    cam = load_cam_file(args.cam, n) if args.cam else None
     if args.settle_cycles is not None and args.settle_cycles < 1:
         raise InputError("--settle-cycles: at least 1")
     return suite, params, cam
