@@ -312,3 +312,33 @@ def test_poly5_cam_points_give_the_c2_profile(tmp_path):
     ang = np.sort(np.r_[0.0, np.random.default_rng(0).uniform(1, 359, 140)])
     uneven.write_text("angle_deg,lift_mm\n" + "".join(f"{a:.6f},{4.7 * (1 - np.cos(np.radians(a))):.9f}\n" for a in ang))
     assert np.max(np.abs(load_cam_file(uneven, 200) - 4.7e-3 * (1 - np.cos(2 * np.pi * np.arange(200) / 200)))) < 2e-6
+
+
+@pytest.mark.acceptance
+def test_engage_from_rest_at_three_master_angles(default_suite):
+    """Stop to the hold, then resume at master angles 0, 0.3 and 0.62 revolution (the board's
+    existing resume: the cam scale slews up from 0 at the build's rate): the reference starts at
+    the hold position, its speed and acceleration stay within the cam's own at this speed, and
+    no command change per tick exceeds the steady tracking's."""
+    from generator.codegen import protocol as pr
+    from generator.core.cam import cam_kinematics, synth_cam
+    from sim.emulator import MasterRun
+    from sim.tracking import TrackingCase
+    kin = cam_kinematics(synth_cam(200), 10.0)
+    for ang in (0.0, 0.3, 0.62):
+        run = MasterRun(default_suite, TrackingCase("F", 1.0), constant(600.0))
+        run.run_revs(20)
+        steady = run.emu.track(np.zeros(2000), master=run.master.counts(run.k, 2000, run.cpr))
+        run.k += 2000
+        run.emu.command(pr.encode_stop(10))
+        while run.emu.lib.hc_signals().state != pr.STATE["HOLDING"]:
+            run.run_ticks(200)
+        while (run.master.rev(np.array([run.k * run.emu.dt]))[0] - ang) % 1.0 > 0.005:
+            run.run_ticks(1)
+        run.emu.command(pr.encode_resume(11))
+        rec = run.emu.track(np.zeros(4000), master=run.master.counts(run.k, 4000, run.cpr))
+        r, v = rec["r_m"], rec["v_m"]
+        assert abs(r[0]) < 1e-6, ang                               # from the hold (safe position 0)
+        assert np.abs(np.diff(r)).max() / run.emu.dt <= 1.05 * kin.max_speed_m_s, ang
+        assert np.abs(np.diff(r, 2)).max() / run.emu.dt ** 2 <= 1.05 * kin.max_accel_m_s2, ang
+        assert np.abs(np.diff(v)).max() <= np.abs(np.diff(steady["v_m"])).max(), ang
