@@ -320,7 +320,7 @@ def test_engage_from_rest_at_three_master_angles(default_suite):
     existing resume: the cam scale slews up from 0 at the build's rate): the reference starts at
     the hold position, its speed and acceleration stay within the cam's own at this speed, and
     no command change per tick exceeds the steady tracking's."""
-    from generator.codegen import protocol as pr
+    from generator.core import wire as pr
     from generator.core.cam import cam_kinematics, synth_cam
     from sim.emulator import MasterRun
     from sim.tracking import TrackingCase

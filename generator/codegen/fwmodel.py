@@ -14,10 +14,11 @@ from generator.core import records
 from generator.core.errors import InputError, NumericalError
 from generator.core.master import SPEED_RANGE_RPM, ticks_per_rev
 from generator.core.timebase import TICK_S
+from generator.core import wire as protocol
 
 from generator.design import plugins as plugins_mod
 
-from . import protocol, selection
+from . import selection
 
 SCHEMA = "hydracam-fwmodel/1"
 MEMORY_INTERP = 4          # cubic Lagrange between ticks (measured against linear: docs/camming.md)
