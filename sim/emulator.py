@@ -499,7 +499,7 @@ class MasterRun:
         self.err.append(e)
         self.rev_k.append(rev[:done])
         why = ""
-        first = self.emu.lib.hc_signals().first_fault
+        first = self.emu.sig.first_fault
         if first:
             why = f"fault: {fault_name(first)}"
         elif rec["reason"]:
@@ -549,7 +549,7 @@ def run_master_case_c(suite: dict, case, master, rig_params=None, cam_profile_m=
     st = settle_and_record(run.run_revs, run.m, case.settle_cycles, n_rec)
     out = {"engine": "c", "sim_s": run.k * run.emu.dt, "wall_s": time.perf_counter() - t0,
            "settle_cycles": st.settle_cycles, "steady": st.steady,
-           "fault": fault_name(run.emu.lib.hc_signals().first_fault), "saturation": run.emu.saturation(),
+           "fault": fault_name(run.emu.sig.first_fault), "saturation": run.emu.saturation(),
            "m_per_rev": run.m}
     if st.reason:
         return {"metrics": {}, "unstable": True, "error_m": None, "reason": st.reason, **out}
