@@ -23,7 +23,7 @@ CHUNK = 37                       # interleaving chunk: not a divisor of the revo
 
 @pytest.fixture(scope="module")
 def model():
-    from fw_fixtures import make_model
+    from testsupport.fw_fixtures import make_model
     return make_model()
 
 

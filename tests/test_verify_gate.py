@@ -3,7 +3,7 @@ failed verification is refused with one line (exit 2) unless --unverified, and a
 says so at the top of its README."""
 import json
 
-import fw_fixtures as fx
+from testsupport import fw_fixtures as fx
 import pytest
 
 from generator import cli
