@@ -187,13 +187,6 @@ class FwSelection(_Record):
     note: str = ""
 
 
-class FwMaster(_Record):
-    """The master speed range a build serves (generator.core.master) and its memory interpolator."""
-    rpm_min: float
-    rpm_max: float
-    interp: int = 4
-
-
 class FirmwareModel(_Record):
     """The flat model the templates render (schema hydracam-fwmodel/1, generator.codegen.fwmodel)."""
     schema: str
@@ -204,7 +197,6 @@ class FirmwareModel(_Record):
     u_limit_m: float
     controllers: list[FwController]
     selection: FwSelection | None = None
-    master: FwMaster | None = None
 
 
 def check(doc, record_type, where: str):
