@@ -54,19 +54,19 @@ def test_firmware_model_is_checked_before_render(tmp_path):
     model = fx.make_model(("A",))
     fwmodel.record(model)
     bad = copy.deepcopy(model)
-    bad["controllers"][0]["rc"]["bp_taps"] = bad["controllers"][0]["rc"].pop("bp")
-    with pytest.raises(InputError, match="unknown field `bp_taps`"):
+    bad["controllers"][0]["rc"]["sections"] = bad["controllers"][0]["rc"].pop("sec")
+    with pytest.raises(InputError, match="unknown field `sections`"):
         render.render(bad, "host", tmp_path / "fw")
     assert not (tmp_path / "fw").exists()
 
 
-def test_mac_bound_counts_the_one_over_b_plus_recursion():
+def test_mac_bound_counts_the_one_over_b_plus_sections():
     ctrl = copy.deepcopy(fx.make_model(("A",))["controllers"][0])
-    base = _mac_lower_bound(ctrl)["all"]
-    ctrl["rc"]["bp"] = [0.5, -0.1]                            # B^+ = 1 + 0.5 z^-1 - 0.1 z^-2
-    assert _mac_lower_bound(ctrl)["all"] == base + 2
-    del ctrl["rc"]["bp"]
-    with pytest.raises(InputError, match="missing required field `bp`"):
+    base = _mac_lower_bound(ctrl)["all"] - 5 * len(ctrl["rc"]["sec"])
+    ctrl["rc"]["sec"] = [[1.0, -0.5, 0.0, -0.4, 0.0], [1.0, 0.2, 0.1, 0.3, 0.05]]   # two sections of 1/B^+
+    assert _mac_lower_bound(ctrl)["all"] == base + 10
+    del ctrl["rc"]["sec"]
+    with pytest.raises(InputError, match="missing required field `sec`"):
         _mac_lower_bound(ctrl)
 
 

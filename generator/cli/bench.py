@@ -116,10 +116,10 @@ def bench_closed_loop(suite_path: Path, runs: int, quick: bool) -> list[dict]:
 
 def _mac_lower_bound(ctrl: dict) -> dict:
     """Multiply-adds the realisation needs per tick: 5 per biquad (TDF-II), the repetitive FIRs
-    (g = M Q and Q, plus the 1/B^+ recursion when present) and the ZPETC numerator."""
+    (g = M Q and Q, plus 5 per 1/B^+ section when present) and the ZPETC numerator."""
     c = records.check(ctrl, records.FwController, "firmware model")   # typed: a misspelt field fails
     fb = 5 * len(c.sos)
-    rc = len(c.rc.g_taps) + len(c.rc.q_taps) + len(c.rc.bp)
+    rc = len(c.rc.g_taps) + len(c.rc.q_taps) + 5 * len(c.rc.sec)
     ff = len(c.ff.num) + max(len(c.ff.b_a) - 1, 0)
     return {"fb": fb, "all": fb + rc + ff}
 

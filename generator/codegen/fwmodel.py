@@ -1,7 +1,7 @@
-"""Suite JSON -> the flat firmware model the C templates render (schema "hydracam-fwmodel/1").
+"""Suite JSON -> the flat firmware model the C templates render (schema "hydracam-fwmodel/2").
 
 Why a separate model: the templates must not do arithmetic.  Everything the C needs (biquad
-rows, repetitive taps g = M * Q with their lead, ZPETC numerator and B^a, cam table) is computed
+rows, repetitive taps g = M * Q with their lead and 1/B^+ sections, ZPETC numerator and B^a, cam table) is computed
 here once, with exactly the index conventions of the Python reference (generator.reference.blocks:
 SosFilter, RepetitiveController, ZpetcFeedforward), so the C and the
 Python cannot disagree on anything but rounding.
@@ -15,10 +15,11 @@ from generator.core.errors import InputError, NumericalError
 from generator.core.timebase import TICK_S
 
 from generator.design import plugins as plugins_mod
+from generator.design import repetitive
 
 from . import protocol, selection
 
-SCHEMA = "hydracam-fwmodel/1"
+SCHEMA = "hydracam-fwmodel/2"      # 2: the repetitive 1/B^+ as DF2T sections (`sec`), not a recursion (`bp`)
 GENERATOR_VERSION = "0.1.0"
 DT_S = TICK_S
 U_LIMIT_M = 0.02
@@ -59,25 +60,25 @@ def _sos_rows(name: str, sos) -> list:
 
 
 def _rc_record(name: str, rc: dict, n_per_rev: int) -> dict:
-    m = np.asarray(rc["m_taps"], float)
-    q = np.asarray(rc["q_taps"], float)
     n = int(rc["n"])
     if n != n_per_rev:
         raise InputError(f"controller {name}: repetitive N = {n} but the cam table has {n_per_rev} points")
-    q_half = (q.size - 1) // 2
-    g = np.convolve(m, q)
-    g_lead = int(rc["m_lead"]) + q_half
-    if n <= g_lead:
-        raise InputError(f"controller {name}: repetitive N = {n} must exceed the advance {g_lead}")
-    tail = max(g.size - 1 - g_lead, q.size - 1 - q_half, 0)
-    # split design: u_rc = (g * s) / B^+(z^-1), B^+ monic (generator.reference.blocks.RepetitiveController)
     b_plus = np.atleast_1d(np.asarray(rc.get("b_plus", [1.0]), float))
     if b_plus.size == 0 or abs(b_plus[0] - 1.0) > 1e-12:
         raise InputError(f"controller {name}: repetitive B^+ must be monic, got {b_plus[:1]}")
     if b_plus.size > 1 and np.any(np.abs(np.roots(b_plus)) >= 1):
         raise InputError(f"controller {name}: repetitive B^+ has zeros on or outside the unit circle")
-    return {"n": n, "g_taps": _floats(g), "g_lead": g_lead, "q_taps": _floats(q), "q_lead": q_half,
-            "size": n + tail, "bp": _floats(b_plus[1:])}
+    try:
+        # g = M Q (the FIR part) and 1/B^+ as DF2T sections (generator.design.repetitive.realise)
+        real = repetitive.realise(repetitive.design_from_json({**rc, "b_plus": b_plus}))
+    except (KeyError, TypeError) as exc:
+        raise InputError(f"controller {name}: repetitive record incomplete ({exc})") from None
+    except ValueError as exc:
+        raise NumericalError(f"controller {name}: {exc}") from None
+    if n <= real.g_lead:
+        raise InputError(f"controller {name}: repetitive N = {n} must exceed the advance {real.g_lead}")
+    return {"n": n, "g_taps": _floats(real.g_taps), "g_lead": real.g_lead, "q_taps": _floats(real.q_taps),
+            "q_lead": real.q_lead, "size": n + real.tail, "sec": [_floats(r) for r in real.sections]}
 
 
 def _ff_record(name: str, ff: dict) -> dict:

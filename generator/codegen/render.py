@@ -156,7 +156,7 @@ def _sizes(model: dict) -> dict:
             "rc_size": max(c["rc"]["size"] for c in cs), "p_max": max(c["ff"]["p"] for c in cs),
             "hist_max": max(1, max(c["ff"]["hist_len"] for c in cs)),
             "uhist_max": max(1, max(len(c["ff"]["b_a"]) - 1 for c in cs)),
-            "bp_max": max(1, max(len(c["rc"].get("bp", [])) for c in cs))}
+            "bp_max": max(1, max(2 * len(c["rc"].get("sec", [])) for c in cs))}
 
 
 def _banner(model: dict, target: str, comment: tuple[str, str]) -> str:

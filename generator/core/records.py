@@ -127,14 +127,15 @@ class Suite(_Record):
 
 
 class FwRc(_Record):
-    """Repetitive block as the C sees it: g = M * Q with its lead, Q, buffer size, 1/B+ taps."""
+    """Repetitive block as the C sees it: g = M * Q with its lead, Q, buffer size, and 1/B+ as
+    DF2T sections [b0, b1, b2, a1, a2] (scipy signs; none when 1/B+ is folded into g)."""
     n: int
     g_taps: Floats
     g_lead: int
     q_taps: Floats
     q_lead: int
     size: int
-    bp: Floats
+    sec: list[Annotated[list[float], Meta(min_length=5, max_length=5)]]
 
 
 class FwFf(_Record):
@@ -180,7 +181,7 @@ class FwSelection(_Record):
 
 
 class FirmwareModel(_Record):
-    """The flat model the templates render (schema hydracam-fwmodel/1, generator.codegen.fwmodel)."""
+    """The flat model the templates render (schema hydracam-fwmodel/2, generator.codegen.fwmodel)."""
     schema: str
     suite_hash: str
     generator_version: str

@@ -34,7 +34,7 @@ FOLD_MAX_TAPS = 400
 # Zeros of B_cl inside this radius are cancelled (B^+).  Slow ones (a controller zero near z = 1,
 # from the near-integral action of W_p) must be: left in B^-, |B^-(1)|^2 / b is ~1e-4 and the memory
 # loop would learn the cam's low harmonics a hundred times more slowly than its upper ones.  When
-# 1/B^+ does not decay within FOLD_MAX_TAPS it stays a recursion (RepetitiveController, hc_dsp.c).
+# 1/B^+ does not decay within FOLD_MAX_TAPS it stays a recursion, realised as sections (realise).
 SPLIT_MAX_RADIUS = 0.99
 
 # Sharp zero-phase low-passes: 41-tap Hamming-windowed sinc (unit DC gain).  Unlike the binomial
@@ -278,3 +278,102 @@ def s_nom(omega, des: RepetitiveDesign, s_o=None, po_kff=None) -> np.ndarray:
     q = des.q(w)
     zn = np.exp(-1j * w * des.n)
     return s * (1 - ff) * (1 - q * zn) / (1 + q * (des.m(w) * t - 1) * zn)
+
+
+# --- realisation: what the firmware and its Python twin compute ----------------------------------
+# A split design whose 1/B^+ is too slow to fold (D-F on the default rig: B^+ has five zeros in
+# 0.80-0.99, B^+(1) ~ 5e-7) keeps M = z^m F(z^-1) / B^+(z^-1), where F's zeros (those of A_cl)
+# sit next to B^+'s: T_o's slow pole-zero dipoles.  Written as one FIR over one direct-form
+# recursion the two nearly cancel (F(1) ~ 3e-7 against sum |F| ~ 300), and float32 coefficient
+# rounding alone moves M T_o at DC from 0.5 to 0.9-2.2, so the memory loop 1 + Q (M T_o - 1) z^-N
+# is unstable at the cam's low harmonics.  Realised instead as the remaining FIR followed by one
+# DF2T section per B^+ zero pair, each paired with its nearest zeros of F (zpk2sos 'nearest'),
+# every section is a dipole of gain ~1 and float32 rounding moves M T_o by < 1e-4.
+REALISATION_TOL = 1e-6     # max |(M_sections - M) Q T_o| on the grid (double), else ValueError
+
+
+@dataclass(frozen=True)
+class RcRealisation:
+    """K_rep as the firmware runs it: u_rc = sections(sum_i g[i] s[k - N + g_lead - i]), the
+    memory s = v + e with v = sum_i q[i] s[k - N + q_lead - i]; sections rows [b0, b1, b2, a1, a2]
+    (scipy signs, a0 = 1), DF2T, applied in order; none when 1/B^+ is folded into M (b_plus = [1])."""
+
+    g_taps: np.ndarray
+    g_lead: int
+    q_taps: np.ndarray
+    q_lead: int
+    sections: np.ndarray     # (n_sections, 5)
+
+    @property
+    def tail(self) -> int:
+        return max(self.g_taps.size - 1 - self.g_lead, self.q_taps.size - 1 - self.q_lead, 0)
+
+    def mq_response(self, omega, dtype=float) -> np.ndarray:
+        """M Q (e^{j omega}) of this realisation with its coefficients rounded to dtype (float32:
+        what the f32 build holds)."""
+        def c(x):
+            return np.asarray(np.asarray(x, float).astype(dtype), float)
+        w = np.asarray(omega, float)
+        h = poly_response(c(self.g_taps), w, self.g_lead)
+        for s in self.sections:
+            s = c(s)
+            h = h * poly_response(s[:3], w) / poly_response(np.r_[1.0, s[3:]], w)
+        return h
+
+
+def _split_fir_and_sections(m_taps, b_plus) -> tuple[np.ndarray, np.ndarray]:
+    """F(z^-1) / B^+(z^-1) -> (FIR of the zeros left unpaired, DF2T sections with b0 = 1)."""
+    from scipy.signal import zpk2sos
+    m = np.trim_zeros(np.asarray(m_taps, float), "b")
+    zeros = np.roots(m)
+    poles = np.roots(np.asarray(b_plus, float))
+    sos = zpk2sos(zeros, poles, 1.0, pairing="nearest")
+    fir, rows = np.array([1.0]), []
+    for r in sos:
+        if r[4] == 0.0 and r[5] == 0.0:                 # poles at the origin: a pure FIR section
+            fir = np.convolve(fir, np.trim_zeros(r[:3], "b"))
+        else:
+            fir = fir * r[0]                            # monic sections, the gain in the FIR
+            rows.append([1.0, r[1] / r[0], r[2] / r[0], r[4], r[5]])
+    fir = fir * m[0] / fir[0]                           # F = m0 prod (1 - z_i z^-1)
+    return fir, np.array(rows, float).reshape(-1, 5)
+
+
+def realise(des: RepetitiveDesign) -> RcRealisation:
+    """The firmware's realisation of K_rep (RcRealisation), checked against the design in double.
+
+    Raises ValueError if the sections do not reproduce M within REALISATION_TOL (as M T_o)."""
+    q = np.asarray(des.q_taps, float)
+    if des.b_plus.size <= 1:
+        return RcRealisation(np.convolve(des.m_taps, q), des.lead, q, des.q_half, np.zeros((0, 5)))
+    fir, rows = _split_fir_and_sections(des.m_taps, des.b_plus)
+    real = RcRealisation(np.convolve(fir, q), des.lead, q, des.q_half, rows)
+    grid = np.linspace(0.0, np.pi, 2049)
+    dev = float(np.max(np.abs(realisation_error(des, real, grid))))
+    if not dev < REALISATION_TOL:
+        raise ValueError(f"the repetitive M's sections do not reproduce it (|d(M Q) T_o| {dev:.3g} > {REALISATION_TOL:g})")
+    return real
+
+
+def realisation_error(des: RepetitiveDesign, real: RcRealisation, omega, dtype=float) -> np.ndarray:
+    """(M Q)_realised - (M Q)_design, times T_o: the error the memory loop 1 + Q (M T_o - 1) z^-N
+    sees, with the realisation's coefficients rounded to dtype."""
+    w = np.asarray(omega, float)
+    return (real.mq_response(w, dtype) - des.m(w) * des.q(w)) * des.t_o(w)
+
+
+def direct_form_error(des: RepetitiveDesign, omega, dtype=np.float32) -> np.ndarray:
+    """The same for the direct form (one FIR M * Q over one recursion 1/B^+, the realisation up to
+    schema 1 of the firmware model): what float32 coefficient rounding did to it."""
+    def c(x):
+        return np.asarray(np.asarray(x, float).astype(dtype), float)
+    w = np.asarray(omega, float)
+    mq = poly_response(c(np.convolve(des.m_taps, des.q_taps)), w, des.lead) / poly_response(c(des.b_plus), w)
+    return (mq - des.m(w) * des.q(w)) * des.t_o(w)
+
+
+def design_from_json(j: dict) -> RepetitiveDesign:
+    """The RepetitiveDesign of a suite's plug-in record (PluginDesign.to_json()['rc'])."""
+    return RepetitiveDesign(int(j["n"]), int(j["d"]), np.asarray(j["b_cl"], float), np.asarray(j["a_cl"], float),
+                            np.asarray(j["q_taps"], float), float(j["k_r"]), np.asarray(j["m_taps"], float),
+                            int(j["m_lead"]), float(j["b_norm"]), np.asarray(j.get("b_plus", [1.0]), float))

@@ -18,7 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
-from generator.design.repetitive import RepetitiveDesign
+from generator.design.repetitive import RepetitiveDesign, realise
 from generator.design.zpetc import ZpetcDesign
 
 
@@ -105,29 +105,32 @@ class RepetitiveController:
         u_rc[k] = sum_j g_j s[k - N - j]                 (g = M * Q, j = -L..J)
     so v = Q z^-N (v + e) and u_rc = M v.  Every index is <= k - N + L < k, so nothing at time k
     is needed: step(e[k]) first computes u_rc[k] and v[k] from memory, then stores s[k].
-    With a split design (B^+ != 1), u_rc then runs through 1/B^+(z^-1), a stable recursion on the
-    past outputs (B^+ monic, its zeros inside the unit circle by construction).
-    State: one circular buffer of N + J samples (J = non-negative tail of M Q; s older than k - N),
-    zero at reset (the controller starts with no learned correction).
+    With a split design (B^+ != 1), g is M's FIR part times Q and u_rc then runs through 1/B^+ as
+    second-order sections (DF2T, generator.design.repetitive.realise: each a dipole of gain ~1, so
+    float32 does not cancel B^+'s near-DC zeros against the FIR's).
+    State: one circular buffer of N + J samples (J = non-negative tail of g and Q; s older than
+    k - N) and the sections' {d1, d2}, zero at reset (the controller starts with no learned
+    correction).
     """
 
     def __init__(self, des: RepetitiveDesign):
         self.des = des
-        q = des.q_taps
-        g = np.convolve(des.m_taps, q)                 # taps on z^-(i - L), L = m_lead + q_half
-        self._g = g
-        self._g_lead = des.lead
-        self._q = q
-        self._q_lead = des.q_half
-        # oldest index needed: k - N - J, J = max tail of g and q
-        self._tail = max(g.size - 1 - self._g_lead, q.size - 1 - self._q_lead, 0)
+        real = realise(des)
+        self._g = real.g_taps                          # taps on z^-(i - L), L = g_lead
+        self._g_lead = real.g_lead
+        self._q = real.q_taps
+        self._q_lead = real.q_lead
+        self._sections = SosFilter(np.c_[real.sections[:, :3], np.ones(len(real.sections)),
+                                         real.sections[:, 3:]]) if len(real.sections) else None
+        self._tail = real.tail                         # oldest index needed: k - N - J
         self.size = des.n + self._tail
         self.reset()
 
     def reset(self) -> None:
         self._buf = np.zeros(self.size)
         self._k = 0                                    # sample counter (write position = k % size)
-        self._u_hist = [0.0] * (self.des.b_plus.size - 1)   # u_rc[k-1], u_rc[k-2], ... for 1/B^+
+        if self._sections is not None:
+            self._sections.reset()
 
     def _taps_dot(self, taps, lead) -> float:
         # s[k - N - j] for j = i - lead  ->  buffer index (k - N - i + lead) % size
@@ -136,10 +139,8 @@ class RepetitiveController:
 
     def step(self, e: float) -> float:
         u = self._taps_dot(self._g, self._g_lead)
-        if self._u_hist:                               # u_rc = (g * s) / B^+(z^-1), B^+ monic
-            bp = self.des.b_plus
-            u -= sum(float(bp[i + 1]) * self._u_hist[i] for i in range(len(self._u_hist)))
-            self._u_hist = [u] + self._u_hist[:-1]
+        if self._sections is not None:                 # u_rc = (g * s) / B^+(z^-1), as sections
+            u = self._sections.step(u)
         v = self._taps_dot(self._q, self._q_lead)
         self._buf[self._k % self.size] = v + float(e)
         self._k += 1
