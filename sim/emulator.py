@@ -270,8 +270,10 @@ def _cam_table(cam_profile_m, rpm: float) -> np.ndarray:
 
 
 def case_library(suite: dict, cam_profile_m, rpm: float, rig_params, scale: float = 1.0,
-                 realtime: bool = False, names=None, supervision: str = "reference") -> tuple[Path, dict]:
-    """(library path, firmware model) for this suite, cam, scale and rig sensor (cached build).
+                 realtime: bool = False, names=None, supervision: str = "reference",
+                 target: str = "host") -> tuple[Path, dict]:
+    """(library path, firmware model) for this suite, cam, scale and rig sensor (cached build of
+    `target`: "host" double, or "generic-f32", the float32 build a Cortex-M4F runs bit for bit).
 
     The batch scale is a build constant, not a set_cam_scale command: the command carries a
     float32, and 0.1 as float32 differs from the reference's 0.1 by 1.5e-8, enough for the
@@ -281,7 +283,7 @@ def case_library(suite: dict, cam_profile_m, rpm: float, rig_params, scale: floa
     res = rig_params.values["encoder_resolution"]
     cfg = (realtime_config(res, table.size, scale) if realtime
            else batch_config_supervised(res, table.size, scale, supervision))
-    return build_library(model, cfg), model
+    return build_library(model, cfg, target=target), model
 
 
 def configure(emu: Emulator, index: int, plugins, seq0: int = 1):
@@ -325,14 +327,15 @@ def firmware_case_plugins(suite: dict, case, also: str = "", after: str = "") ->
 
 
 def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None,
-               supervision: str = "reference") -> dict:
+               supervision: str = "reference", target: str = "host") -> dict:
     """sim.tracking.run_case, with the generated firmware in C instead of the Python controller.
 
     Returns the same {"metrics", "unstable", "reason", "error_m"} plus "engine" ("c", or
     "python" for the baseline RC0, which the firmware does not carry), the run's simulated
     and wall-clock seconds ("sim_s", "wall_s") and "fault": the firmware fault that latched
     first ('' if none; a latched fault ends the run, reason "fault: NAME").  supervision
-    "board" keeps the board's fault thresholds (batch_config_supervised)."""
+    "board" keeps the board's fault thresholds (batch_config_supervised).  target "generic-f32"
+    runs the float32 build (what the M4F computes, bit for bit) instead of the double host build."""
     from generator.core.cam import CamReference
     from generator.core.metrics import PAPER_CYCLES, tracking_metrics
 
@@ -349,7 +352,7 @@ def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None,
     params = rig_params or load_rig()
     ref = CamReference(cam_profile_m, rpm=case.rpm, scale=case.scale)
     lib, model = case_library(suite, cam_profile_m, case.rpm, params, case.scale,
-                              supervision=supervision)
+                              supervision=supervision, target=target)
     emu = Emulator(lib, params, seed=case.seed, n_per_rev=ref.n)
     check_config = configure(emu, emu.controller_names().index(case.controller), plugins)
 

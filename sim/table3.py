@@ -3,7 +3,7 @@ the Fig. 10 ablations), each on its own fresh rig, in parallel; results in case 
 
 The metrics are those of generator.core.metrics (five recorded cycles after the settling cycles);
 engine "c" runs a case through the emulator (the generated C firmware against the same rig
-model), "python" through the reference loop.  The commands are generator.cli.track and
+model; "c-f32" the float32 build the target runs), "python" through the reference loop.  The commands are generator.cli.track and
 generator.cli.table3; the tables are printed by generator.reporting.tables.
 """
 from __future__ import annotations
@@ -25,13 +25,18 @@ METRIC_KEYS = ("max_um", "rms_um", "c2c_um", "max_std_um", "rms_std_um", "c2c_st
 
 
 
+ENGINES = ("python", "c", "c-f32")
+"""python: the reference loop; c: the generated C, double host build; c-f32: the generated C,
+float32 build (generic-f32, what the Cortex-M4F target computes bit for bit)."""
+
+
 def run_one(suite, case: TrackingCase, params, cam, engine: str) -> dict:
-    if engine == "c":
+    if engine in ("c", "c-f32"):
         try:
             from .emulator import run_case_c
         except ImportError as exc:                       # pragma: no cover - emulator is part of the package
-            raise InputError(f"--engine c: the emulator is unavailable ({exc})") from exc
-        return run_case_c(suite, case, params, cam)
+            raise InputError(f"--engine {engine}: the emulator is unavailable ({exc})") from exc
+        return run_case_c(suite, case, params, cam, target="generic-f32" if engine == "c-f32" else "host")
     from .tracking import run_case
     return run_case(suite, case, params, cam)
 

@@ -21,7 +21,7 @@ def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys):
     assert all(f"figures/{f}" in md for f in FIGURES)
     assert "<table>" in (out / "report.html").read_text()
     t3 = json.loads((out / "table3.json").read_text())
-    assert t3["engine"] == "c" and len(t3["rows"]) == 37
+    assert t3["engine"] == "c-f32" and len(t3["rows"]) == 37      # Table III on the build that ships
     # the report quotes this run's numbers: F at full scale, as in table3.json
     f1 = next(r for r in t3["rows"] if r["case"]["controller"] == "F" and r["case"]["scale"] == 1.0
               and r["case"]["plugins"] == ["fb", "rc", "ff"])

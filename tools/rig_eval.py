@@ -5,6 +5,8 @@ For one rig TOML and one measurement seed it runs the real pipeline, in order:
 `hydracam validate --rig R --seed S`, then the Table III proper cells at full and 1/10 scale
 (`sim.table3.run_table3_cases`, the code `hydracam table3` runs, without the baseline and the
 ablations, which no criterion reads), and prints the criteria as one table with a verdict each.
+The cells run on the float32 build the target runs (`--engine c-f32`, default: what ships), or
+the double host build (`c`) or the Python reference loop (`python`) for comparison.
 
     nice .venv/bin/python tools/rig_eval.py --rig sim/rigs/default.toml --seed 0 [--out build/eval]
 
@@ -32,7 +34,8 @@ def hydracam(*args: str) -> None:
     subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
 
 
-def run_pipeline(rig: Path, seed: int, out: Path, reuse: bool, jobs: int | None) -> tuple[dict, dict, list]:
+def run_pipeline(rig: Path, seed: int, out: Path, reuse: bool, jobs: int | None,
+                 engine: str = "c-f32") -> tuple[dict, dict, list]:
     out.mkdir(parents=True, exist_ok=True)
     frf, suite, val, t3 = out / "frf.csv", out / "suite.json", out / "validation.json", out / "table3.json"
     j = ["--jobs", str(jobs)] if jobs else []
@@ -47,8 +50,8 @@ def run_pipeline(rig: Path, seed: int, out: Path, reuse: bool, jobs: int | None)
         print(f"$ table3 cells A-F at full and 1/10 scale (rig {rig}, seed {seed})", flush=True)
         cases = [c for c in table3_cases(list(NAMES), (1.0, 0.1), seed) if c.controller in NAMES
                  and c.plugins == ("fb", "rc", "ff")]
-        rows = run_table3_cases(str(suite), cases, str(rig), None, "python", jobs)
-        t3.write_text(json.dumps({"rig": str(rig), "seed": seed, "rows": rows}, default=float))
+        rows = run_table3_cases(str(suite), cases, str(rig), None, engine, jobs)
+        t3.write_text(json.dumps({"rig": str(rig), "seed": seed, "engine": engine, "rows": rows}, default=float))
     return (json.loads(suite.read_text()), json.loads(val.read_text())["controllers"],
             json.loads(t3.read_text())["rows"])
 
@@ -136,6 +139,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(ROOT / "build" / "eval"))
     ap.add_argument("--jobs", type=int, default=None)
+    ap.add_argument("--engine", choices=("c-f32", "c", "python"), default="c-f32",
+                    help="Table III cells on the float32 build the target runs (default), the double host "
+                         "build, or the Python reference loop")
     ap.add_argument("--reuse", action="store_true", help="keep stage outputs that already exist")
     ap.add_argument("--margins", default="", metavar="NAMES",
                     help="also print, for these controllers (e.g. AF), the gain factor at which a step of "
@@ -154,7 +160,7 @@ def main(argv=None) -> int:
         print(f"rig_eval: {exc}", file=sys.stderr)
         return 2
     try:
-        suite, val, rows = run_pipeline(rig, args.seed, out, args.reuse, args.jobs)
+        suite, val, rows = run_pipeline(rig, args.seed, out, args.reuse, args.jobs, args.engine)
     except subprocess.CalledProcessError as exc:   # the stage printed its own one-line reason
         print(f"rig_eval: stage `{' '.join(exc.cmd[3:5])}` failed with status {exc.returncode}", file=sys.stderr)
         return exc.returncode

@@ -27,8 +27,9 @@ def register(sub) -> None:
     p.add_argument("--out", default="build/demo", help="output directory")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--jobs", type=int, default=None, help="parallel workers (default: all cores)")
-    p.add_argument("--engine", choices=("c", "python"), default="c",
-                   help="Table III through the emulator (generated C, default) or the Python reference loop")
+    p.add_argument("--engine", choices=("c-f32", "c", "python"), default="c-f32",
+                   help="Table III through the emulator on the float32 build the Cortex-M4F target runs "
+                        "(c-f32, default: what ships), on the double host build (c), or the Python reference loop")
     p.set_defaults(func=run)
 
 

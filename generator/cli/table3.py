@@ -16,7 +16,9 @@ def register(sub) -> None:
     s = sub.add_parser("table3", help="Table III: six controllers x five scales, baseline and ablations",
                        description="Run every Table III case in parallel; print it next to the paper's numbers.")
     add_inputs(s)
-    s.add_argument("--engine", choices=("python", "c"), default="python")
+    s.add_argument("--engine", choices=("python", "c", "c-f32"), default="python",
+                   help="python: reference loop; c: generated C (double host build); c-f32: its float32 "
+                        "build, what the target runs")
     s.add_argument("--jobs", type=int, default=None, help="parallel workers (default: all cores)")
     s.add_argument("--out", default="build/table3.json", help="JSON with every case's metrics")
     s.add_argument("--scales", default=",".join(f"{x:g}" for x in PAPER_SCALES))
