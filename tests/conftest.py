@@ -1,4 +1,9 @@
-"""Shared fixtures: the default rig's measured FRF is made once per test session."""
+"""Shared fixtures: the default rig's measured FRF is made once per test session.
+
+HYDRACAM_FRF_PERTURB=SEED runs the whole session on that FRF times (1 + 1e-9 n), n seeded by SEED
+(FrfSet.perturbed): another machine's rounding, which no test may depend on."""
+import os
+
 import pytest
 
 
@@ -7,7 +12,9 @@ def default_frf():
     from sim.measure import measure_rig
     from sim.rigparams import load_rig
 
-    return measure_rig(load_rig(), (0.5, 1, 2, 3, 4, 5), seed=0, show_progress=False)
+    frf = measure_rig(load_rig(), (0.5, 1, 2, 3, 4, 5), seed=0, show_progress=False)
+    seed = os.environ.get("HYDRACAM_FRF_PERTURB", "").strip()
+    return frf.perturbed(int(seed)) if seed else frf
 
 
 @pytest.fixture(scope="session")

@@ -57,6 +57,20 @@ class FrfSet:
         se = None if self.std_err is None else self.std_err[idx]
         return FrfSet(self.amplitudes_mm[idx], self.freqs_hz, self.response[idx], self.source, se)
 
+    def perturbed(self, seed: int, rel: float = 1e-9) -> "FrfSet":
+        """The same set with each response point times (1 + rel n), n a seeded standard normal
+        (rel = 1e-9 stands in for another machine's rounding: a design must not amplify it), or,
+        with rel = None, plus its own standard error times a complex normal (another measurement)."""
+        rng = np.random.default_rng(seed)
+        h = self.response
+        if rel is not None:
+            return FrfSet(self.amplitudes_mm, self.freqs_hz, h * (1.0 + rel * rng.standard_normal(h.shape)),
+                          self.source, self.std_err)
+        if self.std_err is None:
+            raise InputError(f"{self.source or 'FRF data'}: no standard errors to perturb within")
+        noise = (rng.standard_normal(h.shape) + 1j * rng.standard_normal(h.shape)) / np.sqrt(2.0)
+        return FrfSet(self.amplitudes_mm, self.freqs_hz, h + self.std_err * noise, self.source, self.std_err)
+
 
 def write_csv(frf: FrfSet, path: str | Path) -> None:
     path = Path(path)

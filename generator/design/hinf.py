@@ -132,7 +132,7 @@ def perf_weight(break_rad_s: float, k_wp: float = K_WP) -> Ss:
 @dataclass(frozen=True)
 class Synthesis:
     K: Ss                    # w-plane controller
-    gamma: float             # achieved mixed-sensitivity norm (13)
+    gamma: float             # optimal mixed-sensitivity norm (13); K achieves < (1 + GAMMA_BACKOFF) gamma
     regularisation: dict = field(default_factory=dict)
     elapsed_s: float = 0.0
 
@@ -185,12 +185,27 @@ def _shift_axis_poles(S: Ss, shift: float) -> tuple[Ss, int]:
     return Ss(A2, S.B, S.C, S.D, S.dt), int(on.sum())
 
 
-def _worker(conn, A, B, C, D, nmeas, ncon):
+GAMMA_BACKOFF = 0.01
+"""The controller kept is SB10AD's central controller at (1 + GAMMA_BACKOFF) times the optimal gamma,
+not the one at the optimum's estimate (within sqrt(eps) of it).  At the optimum the Riccati
+solutions are singular, so the near-optimal controller is ill-conditioned in the data: an FRF
+multiplied by 1 + 1e-9 x noise gave coefficients and condition (8) peaks differing in the 3rd digit
+(rp_peak 0.986 -> 0.994 / 0.996 for E) and a different kept order for D.  1 % above the optimum the
+central controller is a continuous function of the plant and the weights (tests/test_continuity.py);
+its H-infinity norm is 1 % above the optimum's, so condition (8) decides the limit much as before."""
+
+
+def _worker(conn, A, B, C, D, nmeas, ncon, backoff=0.0):
     try:
         P = control.ss(A, B, C, D)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             K, _, gam, _ = control.hinfsyn(P, nmeas, ncon)
+            if backoff > 0:
+                from slycot import sb10ad
+                n, m, p_ = np.size(A, 0), np.size(B, 1), np.size(C, 0)
+                out = sb10ad(n, m, p_, ncon, nmeas, (1.0 + backoff) * gam, A, B, C, D, job=4)
+                K = control.ss(out[1], out[2], out[3], out[4])
         notes = [f"{w.category.__name__}: {' '.join(str(w.message).split())}" for w in caught]
         conn.send(("ok", np.asarray(K.A), np.asarray(K.B), np.asarray(K.C), np.asarray(K.D),
                    float(gam), notes))
@@ -205,13 +220,16 @@ def _context():
     return mp.get_context("fork" if "fork" in methods else "spawn")
 
 
-def hinfsyn_bounded(P, nmeas: int = 1, ncon: int = 1, timeout_s: float = 30.0):
-    """control.hinfsyn(P) in a worker process; killed and SynthesisError after timeout_s."""
+def hinfsyn_bounded(P, nmeas: int = 1, ncon: int = 1, timeout_s: float = 30.0,
+                    backoff: float = GAMMA_BACKOFF):
+    """control.hinfsyn(P) in a worker process; killed and SynthesisError after timeout_s.
+
+    Returns (K, gamma_opt): K the central controller at (1 + backoff) gamma_opt (GAMMA_BACKOFF)."""
     ctx = _context()
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_worker, daemon=True,
                        args=(child, np.asarray(P.A), np.asarray(P.B), np.asarray(P.C),
-                             np.asarray(P.D), nmeas, ncon))
+                             np.asarray(P.D), nmeas, ncon, float(backoff)))
     proc.start()
     child.close()
     try:
@@ -236,7 +254,7 @@ def hinfsyn_bounded(P, nmeas: int = 1, ncon: int = 1, timeout_s: float = 30.0):
 
 def mixsyn_bounded(G: Ss, W1: Ss, W3: Ss | None, W2: Ss | None = None, *, timeout_s: float = 30.0,
                    regularise: bool = True, w2_eps: float = 1e-3,
-                   axis_shift: float = 1e-6) -> Synthesis:
+                   axis_shift: float = 1e-6, gamma_backoff: float = GAMMA_BACKOFF) -> Synthesis:
     """min_K || [W1 S; W2 K S; W3 T] ||_inf with checks, explicit regularisation and a timeout.
 
     regularise=True: D12 rank deficiency -> add W2 = w2_eps (constant control weight);
@@ -263,7 +281,7 @@ def mixsyn_bounded(G: Ss, W1: Ss, W3: Ss | None, W2: Ss | None = None, *, timeou
         if problems:
             raise SynthesisError("ill-posed H-infinity problem after regularisation: "
                                  + "; ".join(problems))
-    K, gam = hinfsyn_bounded(P, 1, 1, timeout_s)
+    K, gam = hinfsyn_bounded(P, 1, 1, timeout_s, gamma_backoff)
     if not np.isfinite(gam) or K.order and not np.all(np.isfinite(K.A)):
         raise SynthesisError("H-infinity synthesis returned non-finite results")
     return Synthesis(K, gam, reg, time.perf_counter() - t0)
@@ -385,7 +403,7 @@ def _evaluate(Gw: Ss, Gz: Ss, Wr: Ss, b: float, timeout_s: float):
             note = str(exc)
             continue
         achieved = mixed_norm(Gw, cand.K, Wp, Wr)
-        if achieved <= 1.01 * cand.gamma + 1e-9 and is_stable_z(Gz, w_to_z(cand.K))[0]:
+        if achieved <= 1.01 * (1 + GAMMA_BACKOFF) * cand.gamma + 1e-9 and is_stable_z(Gz, w_to_z(cand.K))[0]:
             cand = Synthesis(cand.K, cand.gamma,
                              {**cand.regularisation, "control_weight_w2": w2,
                               **({"retried_with_w2": w2} if w2 != K_WU else {})},
