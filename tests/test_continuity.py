@@ -3,7 +3,7 @@ machine's rounding, two seeded draws) and within its own standard errors (anothe
 designed again, gives the same controller, and the float32 build of each tracks the cam alike.
 
 Range F only (the widest range, six amplitudes, the split repetitive design with 1/B^+ sections):
-four designs and four closed-loop runs, about 2 min of CPU."""
+four designs and eight closed-loop runs (50-cycle means), about 3 min of CPU."""
 import numpy as np
 import pytest
 
@@ -65,22 +65,34 @@ def _suite(rec: dict) -> dict:
 CASE_ARGS = (NAME, 1.0, ("fb", "rc", "ff"))
 
 
-@pytest.fixture(scope="module")
-def double_reference(designs):
+def _run(rec: dict, target: str) -> dict:
+    """F at full scale on one build, with the 50-cycle means (the five-cycle figures right after
+    steady state wander by 10-25 % between runs that the long means resolve to 2 %)."""
+    from generator.core.metrics_long import LONG_CYCLES
     from sim.emulator import run_case_c
     from sim.tracking import TrackingCase
-    res = run_case_c(_suite(designs["base"]), TrackingCase(*CASE_ARGS, seed=0))
-    assert not res["unstable"], res["reason"]
-    return res["metrics"]
+    res = run_case_c(_suite(rec), TrackingCase(*CASE_ARGS, seed=0, long_cycles=LONG_CYCLES), target=target)
+    assert not res["unstable"], f"{target}: {res['reason']}"
+    return res["long"]
+
+
+@pytest.fixture(scope="module")
+def runs(designs):
+    return {(label, target): _run(rec, target) for label, rec in designs.items()
+            for target in ("host", "generic-f32")}
 
 
 @pytest.mark.parametrize("label", ["base", *DRAWS])
-def test_float32_build_of_each_design_tracks_like_the_double_build(designs, double_reference, label):
-    """F at full scale, fb + rc + ff, on the float32 build (what the M4F runs): the RMS and
-    cycle-to-cycle errors within 5 % of the double build of the unperturbed design."""
-    from sim.emulator import run_case_c
-    from sim.tracking import TrackingCase
-    got = run_case_c(_suite(designs[label]), TrackingCase(*CASE_ARGS, seed=0), target="generic-f32")
-    assert not got["unstable"], got["reason"]
-    for key in ("rms_um", "c2c_um"):
-        assert got["metrics"][key] == pytest.approx(double_reference[key], rel=0.05), key
+def test_float32_build_of_each_design_tracks_like_its_double_build(runs, label):
+    """F at full scale, fb + rc + ff: the float32 build (what the M4F runs) against the double
+    build of the same design, 50-cycle means within 5 % or 2 standard errors."""
+    from generator.core.metrics_long import long_means_disagree
+    assert long_means_disagree(runs[(label, "host")], runs[(label, "generic-f32")]) == []
+
+
+@pytest.mark.parametrize("label", list(DRAWS))
+def test_perturbed_design_tracks_like_the_design(runs, label):
+    """The double build of each perturbed design against the unperturbed one: the same figures
+    (for the standard-error draw, whose Q may differ, within 5 % or 2 standard errors too)."""
+    from generator.core.metrics_long import long_means_disagree
+    assert long_means_disagree(runs[("base", "host")], runs[(label, "host")]) == []

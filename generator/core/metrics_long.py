@@ -33,3 +33,17 @@ def long_metrics(error_m, n_per_cycle: int, block: int = PAPER_CYCLES) -> dict:
         out[f"{key}_um_mean"] = float(x.mean())
         out[f"{key}_um_se"] = float(x.std(ddof=1) / np.sqrt(blocks))
     return out
+
+
+def long_means_disagree(a: dict, b: dict, rel: float = 0.05, k_se: float = 2.0) -> list[str]:
+    """Where two runs' long means (long_metrics) differ: each of max, RMS and cycle-to-cycle whose
+    means are more than rel apart (relative to a's) and more than k_se standard errors of their
+    difference apart (a cell on its noise floor is only resolved to its standard error).  Empty
+    when the two agree; one short line per figure that does not."""
+    out = []
+    for key in ("max", "rms", "c2c"):
+        x, y = a[f"{key}_um_mean"], b[f"{key}_um_mean"]
+        se = float(np.hypot(a[f"{key}_um_se"], b[f"{key}_um_se"]))
+        if abs(y - x) > rel * abs(x) and abs(y - x) > k_se * se:
+            out.append(f"{key} {y:.3f} vs {x:.3f} um (SE {se:.3f})")
+    return out
