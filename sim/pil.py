@@ -7,7 +7,7 @@ and linker script for mps2-an386) runs in `qemu-system-arm`, a Cortex-M4 with it
 Two links, as on a bench with a real board:
   * UART1, the plant link: lock-step PIL exchanges one pil_input (encoder and master counts of
     sample k) and one pil_output (the DAC command of sample k) per 0.5 ms sample, in the protocol
-    family of generator/codegen/protocol.py (COBS, CRC-16 with CRC_EXTRA; PIL_MESSAGES).  The host runs
+    family of generator/core/wire.py (COBS, CRC-16 with CRC_EXTRA; PIL_MESSAGES).  The host runs
     the rig model (sim.rig, the same C model as the emulator) between the two.
   * UART0, the board's own telemetry/command link: commands (set_controller, set_plugins) with
     their ACKs, telemetry as on a board.  In free-running mode it is a pty for `hydracam supervise`.
@@ -102,7 +102,7 @@ def build_image(model: dict, config: dict | None = None) -> Path:
     h = hashlib.sha256(json.dumps({"model": model, "config": config or {}}, sort_keys=True).encode())
     for p in sorted(q for q in firmware.TEMPLATE_DIR.iterdir() if q.is_file()):   # templates and plain C
         h.update(p.name.encode() + b"\0" + p.read_bytes())
-    for p in sorted((PROJECT / "generator" / "codegen").glob("*.py")):
+    for p in sorted((PROJECT / "generator" / "codegen").glob("*.py")) + [PROJECT / "generator" / "core" / "wire.py"]:
         h.update(p.name.encode() + b"\0" + p.read_bytes())
     final = _build_root() / h.hexdigest()[:16]
     if (final / "hc.elf").exists():
@@ -153,6 +153,32 @@ def bench_instructions(model: dict, steps: int = 400, plugins: bool = True,
         raise NumericalError(f"QEMU bench run failed (status {proc.returncode}): {proc.stdout}{proc.stderr}")
     per_read = vals["overhead_counts"]
     return float(instructions(vals["counts"] - per_read * vals["steps"], shift)) / vals["steps"]
+
+
+def overrun_run(model: dict, ticks: int = 20, long_tick: int = 0, shift: int = ICOUNT_SHIFT) -> dict:
+    """The image's overrun test mode (main_qemu.c `overrun N B`): `ticks` ticks from the SysTick
+    interrupt at 1/dt on synthetic inputs, tick `long_tick` (1-based; 0 none) made longer than a
+    period (it busy-waits until SysTick has wrapped once more).  Returns what the target printed:
+    ticks, overruns (the handler saw SysTick pending, ICSR.PENDSTSET, as it ended), faults and
+    first_fault (hc_signals() at the end).  QEMU runs with -icount sleep=off: while the core waits
+    for the next tick (WFI) the virtual clock jumps to it instead of following the host's clock,
+    so a loaded host cannot make a tick start late (which the target would rightly count)."""
+    why = missing_tools()
+    if why:
+        raise NumericalError(f"the overrun test needs {why}")
+    elf = build_image(model, {"fade_ticks": 1})
+    cmd = [QEMU, "-M", MACHINE, "-display", "none", "-monitor", "none", "-serial", "null",
+           "-serial", "null", "-kernel", str(elf), "-icount", f"shift={shift},sleep=off", "-semihosting-config",
+           f"enable=on,target=native,arg=hc,arg=overrun,arg={int(ticks)},arg={int(long_tick)}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, preexec_fn=_die_with_parent)
+    vals = {}
+    for line in (proc.stdout + proc.stderr).splitlines():     # semihosting writes to stderr
+        parts = line.split()
+        if len(parts) == 3 and parts[0] == "hc_overrun":
+            vals[parts[1]] = int(parts[2])
+    if proc.returncode != 0 or "overruns" not in vals:
+        raise NumericalError(f"QEMU overrun run failed (status {proc.returncode}): {proc.stdout}{proc.stderr}")
+    return vals
 
 
 # --- one QEMU process -------------------------------------------------------------------------
@@ -289,7 +315,7 @@ class PilTarget:
     sample index.  `tamper(k, frame) -> bytes` (tests) may alter the pil_input frame of sample k."""
 
     def __init__(self, elf, shift: int | None = ICOUNT_SHIFT, timeout_s: float = REPLY_TIMEOUT_S):
-        from generator.codegen import protocol as pr
+        from generator.core import wire as pr
         self.pr = pr
         self.qemu = QemuTarget(elf, "pil", shift=shift)
         self.timeout_s = float(timeout_s)
@@ -480,7 +506,7 @@ class PilTarget:
 
 
 def frame_id(frame: bytes) -> int:
-    from generator.codegen import protocol as pr
+    from generator.core import wire as pr
     body = pr.cobs_decode(frame.strip(b"\x00"))
     return body[1]
 
@@ -520,7 +546,7 @@ def run_case_pil(suite: dict, case, rig_params=None, cam_profile_m=None, progres
     cycle = np.asarray(ref.samples, float)
     cpr = em.MASTER_COUNTS_PER_TICK * n
     rig = Rig(params, seed=case.seed)
-    from generator.codegen import protocol as pr
+    from generator.core import wire as pr
     enc0 = int(math.floor(rig.state()[_x_p_index()] / res + 0.5))
     log = {"enc": [], "master": [], "v": [], "counts": [], "y": []}
     events = dict(events or {})
@@ -734,7 +760,7 @@ class FreeRunningBoard:
         first command is unlikely to be taken for a retry); its ACK is not the client's."""
         import termios
 
-        from generator.codegen import protocol as pr
+        from generator.core import wire as pr
         fd = self.qemu._slave_fd
         frame = pr.encode_set_controller(0xFF, self.controllers.index(self.initial_controller))
         want = pr.BY_NAME["set_controller"].id
@@ -778,7 +804,7 @@ class FreeRunningBoard:
             return {**self._stats, "sim_s": self._stats["ticks"] * self.rig_params.dt}
 
     def _serve(self) -> None:
-        from generator.codegen import protocol as pr
+        from generator.core import wire as pr
 
         from . import emulator as em
         from .rig import Rig

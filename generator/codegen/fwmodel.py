@@ -13,11 +13,12 @@ import numpy as np
 from generator.core import records
 from generator.core.errors import InputError, NumericalError
 from generator.core.timebase import TICK_S
+from generator.core import wire as protocol
 
 from generator.design import plugins as plugins_mod
 from generator.design import repetitive
 
-from . import protocol, selection
+from . import selection
 
 SCHEMA = "hydracam-fwmodel/2"      # 2: the repetitive 1/B^+ as DF2T sections (`sec`), not a recursion (`bp`)
 GENERATOR_VERSION = "0.1.0"
