@@ -185,14 +185,15 @@ def _shift_axis_poles(S: Ss, shift: float) -> tuple[Ss, int]:
     return Ss(A2, S.B, S.C, S.D, S.dt), int(on.sum())
 
 
-GAMMA_BACKOFF = 0.01
+GAMMA_BACKOFF = 0.002
 """The controller kept is SB10AD's central controller at (1 + GAMMA_BACKOFF) times the optimal gamma,
 not the one at the optimum's estimate (within sqrt(eps) of it).  At the optimum the Riccati
 solutions are singular, so the near-optimal controller is ill-conditioned in the data: an FRF
-multiplied by 1 + 1e-9 x noise gave coefficients and condition (8) peaks differing in the 3rd digit
-(rp_peak 0.986 -> 0.994 / 0.996 for E) and a different kept order for D.  1 % above the optimum the
-central controller is a continuous function of the plant and the weights (tests/test_continuity.py);
-its H-infinity norm is 1 % above the optimum's, so condition (8) decides the limit much as before."""
+multiplied by 1 + 1e-9 x noise gave K_fb 0.2-0.3 % apart and condition (8) peaks differing in the
+3rd digit (D 0.99887 against 0.99603).  0.2 % above the optimum the central controller is a
+continuous function of the plant and the weights (docs/numerics.md, tests/test_continuity.py); on
+the default FRF the bisection's verdicts and so Table I are those of the optimal controller
+(1 % costs D-F one bisection bracket, 1.1-1.6 % of 1/tau)."""
 
 
 def _worker(conn, A, B, C, D, nmeas, ncon, backoff=0.0):
