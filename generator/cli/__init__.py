@@ -24,8 +24,10 @@ STAGES = (
     "generator.cli.demo:register",
     "generator.cli.bench:register",
     "generator.cli.campaign:register",
+    "generator.cli.verify:register",
     "generator.cli.pil:register",
     "generator.cli.docs:register",
+    "generator.cli.calibrate:register",
 )
 
 
