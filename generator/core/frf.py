@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -104,12 +104,11 @@ def family(sets, labels) -> FrfSet:
         rng = np.random.default_rng(seed)
         h = self.response
         if rel is not None:
-            return FrfSet(self.amplitudes_mm, self.freqs_hz, h * (1.0 + rel * rng.standard_normal(h.shape)),
-                          self.source, self.std_err)
+            return replace(self, response=h * (1.0 + rel * rng.standard_normal(h.shape)))
         if self.std_err is None:
             raise InputError(f"{self.source or 'FRF data'}: no standard errors to perturb within")
         noise = (rng.standard_normal(h.shape) + 1j * rng.standard_normal(h.shape)) / np.sqrt(2.0)
-        return FrfSet(self.amplitudes_mm, self.freqs_hz, h + self.std_err * noise, self.source, self.std_err)
+        return replace(self, response=h + self.std_err * noise)
 
 
 def write_csv(frf: FrfSet, path: str | Path) -> None:
