@@ -76,6 +76,19 @@ class FrfSet:
         cond = None if self.conditions is None else tuple(self.conditions[i] for i in idx)
         return FrfSet(self.amplitudes_mm[idx], self.freqs_hz, self.response[idx], self.source, se, cond)
 
+    def perturbed(self, seed: int, rel: float = 1e-9) -> "FrfSet":
+        """The same set with each response point times (1 + rel n), n a seeded standard normal
+        (rel = 1e-9 stands in for another machine's rounding: a design must not amplify it), or,
+        with rel = None, plus its own standard error times a complex normal (another measurement)."""
+        rng = np.random.default_rng(seed)
+        h = self.response
+        if rel is not None:
+            return replace(self, response=h * (1.0 + rel * rng.standard_normal(h.shape)))
+        if self.std_err is None:
+            raise InputError(f"{self.source or 'FRF data'}: no standard errors to perturb within")
+        noise = (rng.standard_normal(h.shape) + 1j * rng.standard_normal(h.shape)) / np.sqrt(2.0)
+        return replace(self, response=h + self.std_err * noise)
+
 
 def family(sets, labels) -> FrfSet:
     """One FrfSet of responses measured at several operating conditions (same frequency grid):
@@ -96,20 +109,6 @@ def family(sets, labels) -> FrfSet:
     return FrfSet(np.concatenate([s.amplitudes_mm for s in sets]), f0, np.vstack([s.response for s in sets]),
                   " + ".join(s.source for s in sets), se,
                   tuple(lab for s, lab in zip(sets, labels) for _ in s.amplitudes_mm))
-
-    def perturbed(self, seed: int, rel: float = 1e-9) -> "FrfSet":
-        """The same set with each response point times (1 + rel n), n a seeded standard normal
-        (rel = 1e-9 stands in for another machine's rounding: a design must not amplify it), or,
-        with rel = None, plus its own standard error times a complex normal (another measurement)."""
-        rng = np.random.default_rng(seed)
-        h = self.response
-        if rel is not None:
-            return replace(self, response=h * (1.0 + rel * rng.standard_normal(h.shape)))
-        if self.std_err is None:
-            raise InputError(f"{self.source or 'FRF data'}: no standard errors to perturb within")
-        noise = (rng.standard_normal(h.shape) + 1j * rng.standard_normal(h.shape)) / np.sqrt(2.0)
-        return replace(self, response=h + self.std_err * noise)
-
 
 def write_csv(frf: FrfSet, path: str | Path) -> None:
     path = Path(path)
