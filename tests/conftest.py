@@ -14,7 +14,12 @@ every tier):
 Each module's tier is in TIERS below (a test may carry its own marker instead, which wins); a
 unit test that asks for a design fixture is integration whatever its module says; a module in no
 tier fails the collection.
+
+HYDRACAM_FRF_PERTURB=SEED runs the whole session on that FRF times (1 + 1e-9 n), n seeded by SEED
+(FrfSet.perturbed): another machine's rounding, which no test may depend on.
 """
+import os
+
 import pytest
 
 TIER_NAMES = ("unit", "integration", "acceptance")
@@ -24,13 +29,13 @@ TIERS = {
         rig_physics rig_eval steady store supervisor_bulk_decode supervisor_decoder supervisor_desk
         verdicts zpetc firmware_build firmware_host firmware_select firmware_switch firmware_scale_ff
         firmware_scale_rate firmware_perf firmware_safety cli_errors bad_inputs cam_checks conditions
-        docs_render rig_integrator""",
+        docs_render rig_integrator rc_sections""",
     "integration": """emulator_batch emulator_realtime fault_injection_rig firmware_switch_rig firmware_fuzz
         pil rig_frf rig_margin rig_variants rpm suite report tracking_cli validate_cli campaign_run
         supervisor_app supervisor_identity supervisor_kill supervisor_live supervisor_bench bench
         firmware_instance verify_gate calibrate firmware_stop_points realtime_operator supervisor_operator""",
     "acceptance": """firmware_auto_ramp firmware_auto_ramp_rigs supervisor_scale_ramp supervisor_socket
-        pil_supervisor demo docs_figures verdicts_rig verify_run calibrate_roundtrip""",
+        pil_supervisor demo docs_figures verdicts_rig verify_run calibrate_roundtrip continuity float32_table3""",
 }
 MODULE_TIER = {f"test_{m}": tier for tier, mods in TIERS.items() for m in mods.split()}
 DESIGN_FIXTURES = {"default_frf", "default_frf_csv", "default_suite", "default_suite_file"}
@@ -60,7 +65,9 @@ def default_frf():
     from sim.measure import measure_rig
     from sim.rigparams import load_rig
 
-    return measure_rig(load_rig(), (0.5, 1, 2, 3, 4, 5), seed=0, show_progress=False)
+    frf = measure_rig(load_rig(), (0.5, 1, 2, 3, 4, 5), seed=0, show_progress=False)
+    seed = os.environ.get("HYDRACAM_FRF_PERTURB", "").strip()
+    return frf.perturbed(int(seed)) if seed else frf
 
 
 @pytest.fixture(scope="session")
