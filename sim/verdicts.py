@@ -78,20 +78,31 @@ def predicted_error_cycle(entry: dict, reference_cycle_m, plugins=("fb", "rc", "
     """One cycle of the tracking error the nominal model predicts for a periodic reference:
     eq. (21) (S_nom = S_o (1 - P_o K_ff) (1 - Q z^-N) / (1 + Q (M T_o - 1) z^-N)) at each harmonic
     of the cycle, with the plug-ins given (fb alone: S_o)."""
-    from generator.design import plugins as plug
-    from generator.reference.controllers import plugin_designs
+    h = _Harmonics(entry, reference_cycle_m, plugins)
+    return np.fft.irfft(np.asarray(h.s_nom(h.use_rc, h.use_ff)) * h.spec, h.n)
 
-    r = np.asarray(reference_cycle_m, float)
-    n = r.size
-    use_rc, use_ff = "rc" in plugins, "ff" in plugins
-    rc, ff = plugin_designs(entry, n) if (use_rc or use_ff) else (None, None)
-    des = plug.PluginDesign(rc, "", 0.0, ff, 0.0)
-    pz, k = entry["nominal_plant"]["discrete"], entry["kfb_z"]
-    spec = np.fft.rfft(r)
-    omega = 2 * np.pi * np.arange(spec.size) / n
-    omega[0] = 1e-9                         # z = 1: the mean; eq. (21) is continuous there
-    s = plug.s_nom_response(des, pz["num"], pz["den"], k["num"], k["den"], omega, use_rc, use_ff)
-    return np.fft.irfft(np.asarray(s) * spec, n)
+
+class _Harmonics:
+    """The cycle's harmonics and the design's loop at them, shared by the two predictions."""
+
+    def __init__(self, entry: dict, reference_cycle_m, plugins):
+        from generator.design import plugins as plug
+        from generator.reference.controllers import plugin_designs
+
+        r = np.asarray(reference_cycle_m, float)
+        self.n = r.size
+        self.use_rc, self.use_ff = "rc" in plugins, "ff" in plugins
+        rc, self.ff = plugin_designs(entry, self.n) if (self.use_rc or self.use_ff) else (None, None)
+        self._plug, self._des = plug, plug.PluginDesign(rc, "", 0.0, self.ff, 0.0)
+        self._pz, self._k = entry["nominal_plant"]["discrete"], entry["kfb_z"]
+        self.spec = np.fft.rfft(r)
+        self.omega = 2 * np.pi * np.arange(self.spec.size) / self.n
+        self.omega[0] = 1e-9                # z = 1: the mean; eq. (21) is continuous there
+
+    def s_nom(self, use_rc: bool, use_ff: bool):
+        pz, k = self._pz, self._k
+        return self._plug.s_nom_response(self._des, pz["num"], pz["den"], k["num"], k["den"], self.omega,
+                                         use_rc, use_ff)
 
 
 def predicted_error_rms(entry: dict, reference_cycle_m, plugins=("fb", "rc", "ff"), dt: float = 5e-4) -> float:
@@ -101,27 +112,17 @@ def predicted_error_rms(entry: dict, reference_cycle_m, plugins=("fb", "rc", "ff
     F_rc = (1 - Q z^-N) / (1 + Q (M T_o - 1) z^-N) the repetitive factor (1 without rc) and W_r
     the design's bound on the plant's relative error (the ZPETC inverts P_o, so a plant off by
     W_r leaves W_r |P_o K_ff| of the reference through S_o).  Without ff this is eq. (21) alone."""
-    from generator.design import plugins as plug
     from generator.design.fitting import freq_response
-    from generator.reference.controllers import plugin_designs
 
-    r = np.asarray(reference_cycle_m, float)
-    n = r.size
-    use_rc, use_ff = "rc" in plugins, "ff" in plugins
-    rc, ff = plugin_designs(entry, n) if (use_rc or use_ff) else (None, None)
-    des = plug.PluginDesign(rc, "", 0.0, ff, 0.0)
-    pz, k = entry["nominal_plant"]["discrete"], entry["kfb_z"]
-    spec = np.fft.rfft(r)
-    omega = 2 * np.pi * np.arange(spec.size) / n
-    omega[0] = 1e-9
-    mag = np.abs(plug.s_nom_response(des, pz["num"], pz["den"], k["num"], k["den"], omega, use_rc, use_ff))
-    if use_ff and entry.get("wr"):
-        s_o = plug.s_nom_response(des, pz["num"], pz["den"], k["num"], k["den"], omega, False, False)
-        f_rc = (plug.s_nom_response(des, pz["num"], pz["den"], k["num"], k["den"], omega, True, False) / s_o
-                if use_rc else 1.0)
+    h = _Harmonics(entry, reference_cycle_m, plugins)
+    n, omega = h.n, h.omega
+    mag = np.abs(h.s_nom(h.use_rc, h.use_ff))
+    if h.use_ff and entry.get("wr"):
+        s_o = h.s_nom(False, False)
+        f_rc = h.s_nom(True, False) / s_o if h.use_rc else 1.0
         wr = np.abs(freq_response(entry["wr"]["num"], entry["wr"]["den"], omega / dt))
-        mag = mag + np.abs(s_o) * wr * np.abs(ff.tracking_response(omega)) * np.abs(f_rc)
-    a = mag * np.abs(spec)
+        mag = mag + np.abs(s_o) * wr * np.abs(h.ff.tracking_response(omega)) * np.abs(f_rc)
+    a = mag * np.abs(h.spec)
     a[0] = 0.0                                  # the mean is not tracking error of the cycle
     power = 2 * np.sum(a[1:] ** 2) - (a[-1] ** 2 if n % 2 == 0 else 0.0)
     return float(np.sqrt(power) / n)
