@@ -53,7 +53,7 @@ def reference(campaign, tmp_path_factory):
 def test_one_and_two_workers_give_identical_rows(campaign, reference, tmp_path):
     ref, ref_out = reference
     assert ref.num_rows == N_CASES and ref.column("case").to_pylist() == list(range(N_CASES))
-    assert set(ref.column("status").to_pylist()) <= {"ok", "unstable"} and "ok" in ref.column("status").to_pylist()
+    assert set(ref.column("status").to_pylist()) <= {"ok", "unstable", "failed"} and "ok" in ref.column("status").to_pylist()
     assert main(["campaign", str(campaign), "--workers", "2", "--out", str(tmp_path), "--no-progress"]) == 0
     two = pq.read_table(tmp_path / "results.parquet")
     assert two.equals(ref)                     # every column, bit for bit

@@ -90,7 +90,9 @@ def test_state_keeps_every_sample_in_order_with_the_gap_marked():
         st_.add_telemetry([f for f in dec.feed(raw[a:a + 700]) if f.name == "telemetry"], now=0.0)
     s = st_.snapshot()
     assert st_.total_samples == 49 * 8
-    assert s.link.samples_lost == 8
+    # no PONG has come back on this connection yet, so the gap may be the board's backlog from
+    # before it (a pty's buffer): counted as such, not as the link's loss (supervisor/state.py)
+    assert s.link.samples_lost == 0 and s.link.samples_before_connect == 8
     good = ~np.isnan(s.ref)
     want = [1000 + i for i in range(400) if not 160 <= i < 168]
     assert s.index[good].tolist() == want                           # every sample, in order

@@ -7,6 +7,7 @@ Every number comes from this run's files; the paper's columns are labelled 'pape
 from __future__ import annotations
 
 import math
+import re
 
 PAPER_TABLE1_BREAK = {"A": 0.167, "B": 0.158, "C": 0.149, "D": 0.125, "E": 0.1, "F": 0.085}
 
@@ -94,8 +95,9 @@ def saturation_note(sat) -> str:
 
 
 def unstable_text(row: dict) -> str:
+    """The verdict as the report prints it: the console's 'um' (ASCII) as the report's µm."""
     from sim.verdicts import unstable_label
-    return unstable_label((row.get("reason") or "").strip())
+    return re.sub(r"(?<=\d) um\b", " µm", unstable_label((row.get("reason") or "").strip()))
 
 
 def _ours_cell(row: dict, key: str, digits: int, best: bool) -> str:
