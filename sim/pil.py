@@ -115,18 +115,8 @@ def bench_instructions(model: dict, steps: int = 400, plugins: bool = True,
     tick, set_plugins(rc, ff) or (none), `steps` ticks at 600 r/min with a dithering encoder."""
     if missing_tools():
         return None
-    elf = build_image(model, {"fade_ticks": 1})
-    cmd = [QEMU, "-M", MACHINE, "-display", "none", "-monitor", "none", "-serial", "null",
-           "-serial", "null", "-kernel", str(elf), "-icount", f"shift={shift}", "-semihosting-config",
-           f"enable=on,target=native,arg=hc,arg=bench,arg={int(steps)},arg={3 if plugins else 0}"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, preexec_fn=_die_with_parent)
-    vals = {}
-    for line in (proc.stdout + proc.stderr).splitlines():     # semihosting writes to stderr
-        parts = line.split()
-        if len(parts) == 3 and parts[0] == "hc_bench":
-            vals[parts[1]] = int(parts[2])
-    if proc.returncode != 0 or "counts" not in vals:
-        raise NumericalError(f"QEMU bench run failed (status {proc.returncode}): {proc.stdout}{proc.stderr}")
+    vals = _semihosted_mode(build_image(model, {"fade_ticks": 1}), f"shift={shift}",
+                            ("bench", int(steps), 3 if plugins else 0), "counts")
     per_read = vals["overhead_counts"]
     return float(instructions(vals["counts"] - per_read * vals["steps"], shift)) / vals["steps"]
 
@@ -142,18 +132,26 @@ def overrun_run(model: dict, ticks: int = 20, long_tick: int = 0, shift: int = I
     why = missing_tools()
     if why:
         raise NumericalError(f"the overrun test needs {why}")
-    elf = build_image(model, {"fade_ticks": 1})
+    return _semihosted_mode(build_image(model, {"fade_ticks": 1}), f"shift={shift},sleep=off",
+                            ("overrun", int(ticks), int(long_tick)), "overruns")
+
+
+def _semihosted_mode(elf, icount: str, args: tuple, need: str) -> dict:
+    """Run the image's semihosted test mode args[0] (main_qemu.c: `hc MODE ARG ARG`) with no UART and
+    -icount ICOUNT; returns the `hc_MODE key value` lines it printed as {key: int}, or raises when
+    QEMU failed or `need` is missing."""
+    mode = args[0]
     cmd = [QEMU, "-M", MACHINE, "-display", "none", "-monitor", "none", "-serial", "null",
-           "-serial", "null", "-kernel", str(elf), "-icount", f"shift={shift},sleep=off", "-semihosting-config",
-           f"enable=on,target=native,arg=hc,arg=overrun,arg={int(ticks)},arg={int(long_tick)}"]
+           "-serial", "null", "-kernel", str(elf), "-icount", icount, "-semihosting-config",
+           "enable=on,target=native,arg=hc," + ",".join(f"arg={a}" for a in args)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, preexec_fn=_die_with_parent)
     vals = {}
     for line in (proc.stdout + proc.stderr).splitlines():     # semihosting writes to stderr
         parts = line.split()
-        if len(parts) == 3 and parts[0] == "hc_overrun":
+        if len(parts) == 3 and parts[0] == f"hc_{mode}":
             vals[parts[1]] = int(parts[2])
-    if proc.returncode != 0 or "overruns" not in vals:
-        raise NumericalError(f"QEMU overrun run failed (status {proc.returncode}): {proc.stdout}{proc.stderr}")
+    if proc.returncode != 0 or need not in vals:
+        raise NumericalError(f"QEMU {mode} run failed (status {proc.returncode}): {proc.stdout}{proc.stderr}")
     return vals
 
 
