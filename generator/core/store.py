@@ -98,7 +98,9 @@ def _json_default(x):
         return x.item()
     if isinstance(x, Path):
         return str(x)
-    if isinstance(x, (tuple, set, frozenset)):
+    if isinstance(x, (set, frozenset)):
+        return sorted(x, key=repr)      # a set's order follows PYTHONHASHSEED: the key must not
+    if isinstance(x, tuple):
         return list(x)
     raise TypeError(f"cannot digest a {type(x).__name__}")
 
