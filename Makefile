@@ -30,7 +30,7 @@ demo: $(STAMP)
 # one module each at a time (module fixtures stay in one process); designs and builds come from
 # the artefact store (build/cache, or HYDRACAM_CACHE), made once by whichever worker asks first.
 PYTEST_WORKERS ?= 2
-PYTEST_PAR = -n $(PYTEST_WORKERS) --dist loadfile
+PYTEST_PAR = -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 test: $(STAMP)
 	$(BIN)/python -m pytest $(PYTEST_PAR)

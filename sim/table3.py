@@ -58,17 +58,27 @@ def table3_cases(names, scales, seed=0, rpm=600.0, settle=None, long_cycles=None
 
 
 def _worker(job):
-    suite_path, case, rig_path, cam_path, engine, keep_error = job
+    """One cell, made in the store under its key's lock (so that two processes asking for the
+    same cell at once, two pytest-xdist workers say, run it once: the second waits and reuses)."""
+    suite_path, case, rig_path, cam_path, engine, key, inputs, reuse = job
+    import json
+
+    from generator.core import store
     from generator.core.cam import load_cam_csv, points_per_rev
     from generator.core.suitefile import load_suite
 
     from .rigparams import load_rig
-    suite = load_suite(suite_path)
-    params = load_rig(rig_path) if rig_path else None
-    cam = load_cam_csv(cam_path, points_per_rev(case.rpm)) if cam_path else None
-    res = run_one(suite, case, params, cam, engine)
-    err = res.pop("error_m", None)
-    return case, res, (err if keep_error else None)
+
+    def build(tmp: Path) -> None:
+        suite = load_suite(suite_path)
+        params = load_rig(rig_path) if rig_path else None
+        cam = load_cam_csv(cam_path, points_per_rev(case.rpm)) if cam_path else None
+        res = run_one(suite, case, params, cam, engine)
+        err = res.pop("error_m", None)
+        (tmp / "cell.json").write_text(json.dumps(res, sort_keys=True, default=store._plain))
+        np.save(tmp / "error_m.npy", np.asarray(err if err is not None else [], np.float64))
+        (tmp / "error.json").write_text(json.dumps({"recorded": err is not None}))
+    return store.make("table3", key, build, inputs, reuse=reuse).reused
 
 
 def trace_key(case: dict) -> str:
@@ -124,19 +134,14 @@ def run_table3_cases(suite_path, cases, rig_path=None, cam_path=None, engine="py
     if todo:
         jobs = jobs or os.cpu_count() or 1
         with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as ex:
-            futs = {i: ex.submit(_worker, (str(suite_path), cases[i], rig_path, cam_path, engine, True)) for i in todo}
+            futs = {i: ex.submit(_worker, (str(suite_path), cases[i], rig_path, cam_path, engine, keys[i],
+                                           {"case": asdict(cases[i]), "engine": engine,
+                                            "suite_hash": suite.get("content_hash")}, reuse))
+                    for i in todo}
             for i, f in futs.items():
-                case, res, err = f.result()
-
-                def build(tmp: Path, res=res, err=err) -> None:
-                    (tmp / "cell.json").write_text(json.dumps(res, sort_keys=True, default=store._plain))
-                    np.save(tmp / "error_m.npy", np.asarray(err if err is not None else [], np.float64))
-                    (tmp / "error.json").write_text(json.dumps({"recorded": err is not None}))
-                entries[i] = store.make("table3", keys[i], build, {"case": asdict(case), "engine": engine,
-                                                                   "suite_hash": suite.get("content_hash")},
-                                        reuse=False)
+                entries[i] = store.noted("table3", keys[i], f.result())
                 if prog:
-                    prog.advance(1, case.label())
+                    prog.advance(1, cases[i].label())
     if prog:
         prog.finish()
     rows = []

@@ -15,6 +15,12 @@ Each module's tier is in TIERS below (a test may carry its own marker instead, w
 unit test that asks for a design fixture is integration whatever its module says; a module in no
 tier fails the collection.
 
+Schedule (`make test`: pytest-xdist `--dist loadgroup --no-loadscope-reorder`): every test is in
+the xdist group of its module (module fixtures are made once, in one worker), unless it carries its
+own `xdist_group` (a long module split by a parameter that keys its own fixture, so two workers
+share it); groups run longest first (LONG_FIRST: measured in a fresh clone, docs/store-and-tests.md),
+the rest acceptance, integration, then unit, so that the short ones fill the end.
+
 HYDRACAM_FRF_PERTURB=SEED runs the whole session on that FRF times (1 + 1e-9 n), n seeded by SEED
 (FrfSet.perturbed): another machine's rounding, which no test may depend on.
 """
@@ -38,7 +44,11 @@ TIERS = {
         pil_supervisor demo docs_figures verdicts_rig verify_run calibrate_roundtrip continuity float32_table3""",
 }
 MODULE_TIER = {f"test_{m}": tier for tier, mods in TIERS.items() for m in mods.split()}
-DESIGN_FIXTURES = {"default_frf", "default_frf_csv", "default_suite", "default_suite_file"}
+# longest first (wall per module in a fresh clone on 2 workers, docs/store-and-tests.md); the round
+# trips need no design for most of their time, so they start while the first ramp makes the suite
+LONG_FIRST = """calibrate_roundtrip firmware_auto_ramp suite continuity float32_table3 docs_figures demo pil fitting
+    emulator_batch cam_checks report""".split()
+DESIGN_FIXTURES = {"default_frf", "default_frf_csv", "default_suite", "default_suite_file", "pipeline_suite"}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -58,6 +68,21 @@ def pytest_collection_modifyitems(config, items):
     if missing:
         raise pytest.UsageError(f"tests/conftest.py: no tier for {', '.join(sorted(missing))}: "
                                 f"add each to TIERS (unit, integration or acceptance)")
+    _schedule(items)
+
+
+def _schedule(items):
+    """Each test in its module's xdist group unless it names its own; groups longest first."""
+    rank = {m: i for i, m in enumerate(LONG_FIRST)}
+    tier_rank = {"acceptance": 0, "integration": 1, "unit": 2}
+    first = {}
+    for i, item in enumerate(items):
+        module = item.module.__name__.rpartition(".")[2]
+        if not any(True for _ in item.iter_markers("xdist_group")):
+            item.add_marker(pytest.mark.xdist_group(module))
+        tier = next((m.name for m in item.iter_markers() if m.name in tier_rank), "unit")
+        first.setdefault(module, (rank.get(module.removeprefix("test_"), len(rank)), tier_rank[tier], i))
+    items.sort(key=lambda it: first[it.module.__name__.rpartition(".")[2]])
 
 
 @pytest.fixture(scope="session")
@@ -95,3 +120,18 @@ def default_suite_file(default_suite, tmp_path_factory):
     path = tmp_path_factory.mktemp("suite") / "suite.json"
     write_suite(default_suite, path)
     return path
+
+
+@pytest.fixture(scope="session")
+def pipeline_suite(default_frf_csv, tmp_path_factory):
+    """(document, path) of the suite `make demo` ships: the seed-0 FRF through its CSV file (12
+    digits, as `hydracam measure` writes it and `hydracam design --frf` reads it), then designed.
+    Its store keys are the demo's, so its Table III cells are made once for the demo, the figures
+    test and the float32 test together."""
+    from generator.core.frf import read_csv
+    from generator.core.suitefile import write_suite
+    from generator.design.suite import build_suite
+
+    doc = build_suite(read_csv(default_frf_csv), log=lambda m: None)
+    path = tmp_path_factory.mktemp("pipeline_suite") / "suite.json"
+    return write_suite(doc, path), path

@@ -17,6 +17,10 @@ RIGS = Path(__file__).with_name("rigs")
 AMPS = (0.5, 1.0, 2.0, 3.0, 4.0, 5.0)
 GRID = SweepSettings(n_freq=24)          # 1-500 Hz; the CLI's files have 64 points or more
 _CACHE: dict[str, dict] = {}
+# one xdist group per rig (tests/conftest.py): a rig's three tests share its round trip (_CACHE, made
+# once per process), and the three rigs run on two workers side by side
+RIG_PARAMS = [pytest.param(n, marks=pytest.mark.xdist_group(f"calibrate_roundtrip-{n}"))
+              for n in ("heavy_warm.toml", "close_mounted.toml", "small_valve.toml")]
 
 
 def roundtrip(name: str) -> dict:
@@ -31,7 +35,7 @@ def roundtrip(name: str) -> dict:
 
 
 @pytest.mark.acceptance
-@pytest.mark.parametrize("name", ["heavy_warm.toml", "close_mounted.toml", "small_valve.toml"])
+@pytest.mark.parametrize("name", RIG_PARAMS)
 def test_twin_frf_matches_truth_with_another_seed(name):
     rt = roundtrip(name)
     f = rt["h_truth"].freqs_hz
@@ -44,7 +48,7 @@ def test_twin_frf_matches_truth_with_another_seed(name):
 
 
 @pytest.mark.acceptance
-@pytest.mark.parametrize("name", ["heavy_warm.toml", "close_mounted.toml", "small_valve.toml"])
+@pytest.mark.parametrize("name", RIG_PARAMS)
 def test_identifiable_parameters_within_10_percent(name):
     rt = roundtrip(name)
     cal, truth = rt["cal"], rt["truth"]
@@ -87,7 +91,7 @@ def _closed_loop(suite, suite_file, rig_path) -> dict:
                           "(close_mounted), F unstable on one of heavy_warm's truth/twin; the FRF family "
                           "does not separate valve flow gain from amplifier gain (one SVD group), and "
                           "the cam's flow demand does (docs/calibrate.md)", strict=False)
-@pytest.mark.parametrize("name", ["heavy_warm.toml", "close_mounted.toml", "small_valve.toml"])
+@pytest.mark.parametrize("name", RIG_PARAMS)
 def test_twin_closed_loop_verdicts_agree(name, default_suite, default_suite_file, tmp_path):
     """What the twin was never fitted on: Table II stable/unstable for every controller and step,
     and the full-scale A/F and F RMS within 15 % (the default rig's suite as the probe, seed 2)."""

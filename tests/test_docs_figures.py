@@ -1,6 +1,6 @@
 """The deterministic figures of docs/figures.json (Tables I-III, seed 0) are what the pipeline gives now.
 
-The pipeline is `make demo`'s: the session's seed-0 measurement (tests/conftest.py) written to and
+The pipeline is `make demo`'s (tests/conftest.py, pipeline_suite): the session's seed-0 measurement written to and
 read from the FRF CSV (12 digits, as `hydracam measure` writes it and `hydracam design --frf`
 reads it), designed, validated, and Table III through the generated C.  The comparison allows
 what is not deterministic across machines and rounding (generator/reporting/docs.py says why each
@@ -21,23 +21,12 @@ def stored():
 
 
 @pytest.fixture(scope="module")
-def csv_suite(default_frf_csv, tmp_path_factory):
-    from generator.core.frf import read_csv
-    from generator.core.suitefile import write_suite
-    from generator.design.suite import build_suite
-
-    doc = build_suite(read_csv(default_frf_csv), log=lambda m: None)
-    path = tmp_path_factory.mktemp("docs_suite") / "suite.json"
-    return write_suite(doc, path), path
-
-
-@pytest.fixture(scope="module")
-def fresh(csv_suite):
+def fresh(pipeline_suite):
     from sim.table3 import run_table3_cases, table3_cases
     from sim.validate_suite import validate_suite
 
     from generator.reporting.tables import is_table3_cell
-    doc, path = csv_suite
+    doc, path = pipeline_suite
     names = list(doc["controllers"])
     val = validate_suite(path, names, None, 0, jobs=2, show_progress=False)
     cases = [c for c in table3_cases(names, docs.SCALES, 0) if c.plugins == ("fb", "rc", "ff")]

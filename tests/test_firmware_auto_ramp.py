@@ -46,8 +46,13 @@ _F_NOT_BEST = pytest.mark.xfail(
 
 # (measurement seed of the suite, rig noise seed of the ramp): each measurement seed with its own
 # noise seed is the criterion (asserted); the seed-0 suite on the other two noise seeds is reported
-@pytest.fixture(scope="module", params=[(0, 0), (1, 1), (2, 2), pytest.param((0, 1), marks=_F_NOT_BEST),
-                                        pytest.param((0, 2), marks=_F_NOT_BEST)],
+# (one xdist group per ramp, tests/conftest.py: its two tests share the runs; two workers share the five)
+def _ramp(m, seed, *marks):
+    return pytest.param((m, seed), marks=[*marks, pytest.mark.xdist_group(f"firmware_auto_ramp-m{m}-{seed}")])
+
+
+@pytest.fixture(scope="module", params=[_ramp(0, 0), _ramp(1, 1), _ramp(2, 2), _ramp(0, 1, _F_NOT_BEST),
+                                        _ramp(0, 2, _F_NOT_BEST)],
                 ids=lambda p: f"suite-m{p[0]}-rig-seed-{p[1]}")
 def runs(request, default_suite_file, tmp_path_factory):
     """The ramp in auto and with each controller fixed, on the same board and noise seed."""

@@ -244,6 +244,12 @@ def _note(entry: Entry) -> Entry:
     return entry
 
 
+def noted(kind: str, key: str, reused: bool) -> Entry:
+    """The entry kind/key that a worker process of this one made or reused (a process pool's
+    make()), recorded here as if this process had (its recorders never see the worker's)."""
+    return _note(Entry(kind, key, kind_dir(kind) / key, reused))
+
+
 def summary(entries) -> str:
     """'reused 6 (frf) ...' / 'made ...': what a stage took from the store, for one line."""
     used = [e for e in entries if e.reused]
