@@ -14,7 +14,7 @@
 # (a module added since: put it in PLANT or MOVE first); turns every relative import under sim/
 # into an absolute one (so that a moved file imports what it imported before); `git mv`s the
 # modules; rewrites every old dotted name (sim.X) and path (sim/X.py) in every .py .toml .md .j2
-# .cfg .txt, Makefile and .ci/run of the repository; writes the two sub-packages' __init__.py,
+# .cfg .txt .json .c .h, Makefile and .ci/run of the repository; writes the two sub-packages' __init__.py,
 # sim/__init__.py's docstring, the README layout bullet and the import-linter contract; renders
 # the docs; checks (every module imports, ruff, import-linter); commits.
 #
@@ -82,7 +82,7 @@ done
 import pathlib, re, subprocess, sys
 move = dict(kv.split("=") for kv in sys.argv[1].split())
 files = subprocess.run(["git", "ls-files"], capture_output=True, text=True, check=True).stdout.split()
-files = [f for f in files if re.search(r"(\.(py|toml|md|j2|cfg|txt|ini)|(^|/)Makefile|^\.ci/run)$", f)]
+files = [f for f in files if re.search(r"(\.(py|toml|md|j2|cfg|txt|ini|json|c|h)|(^|/)Makefile|^\.ci/run)$", f)]
 names = "|".join(sorted(move, key=len, reverse=True))
 dotted = re.compile(rf"\bsim\.({names})\b")
 slashed = re.compile(rf"\bsim/({names})\.py\b")
