@@ -27,8 +27,10 @@ demo: $(STAMP)
 
 # Tests in tiers (markers: tests/conftest.py): `make check` = unit + integration, the inner loop;
 # `make test` = every tier (the acceptance criteria too), what .ci/run calls.  Two xdist workers,
-# one module each at a time (module fixtures stay in one process); designs and builds come from
-# the artefact store (build/cache, or HYDRACAM_CACHE), made once by whichever worker asks first.
+# one xdist group each at a time (a module, or one parameter of a long one: module fixtures stay in
+# one process), longest first in the order tests/conftest.py gives (hence no reorder); designs and
+# builds come from the artefact store (build/cache, or HYDRACAM_CACHE), made once by whichever
+# worker asks first.
 PYTEST_WORKERS ?= 2
 PYTEST_PAR = -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
