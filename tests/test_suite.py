@@ -150,7 +150,9 @@ def test_design_holds_on_another_measurement_seed():
     frf = measure_rig(load_rig(), (0.5, 1, 2, 3, 4, 5), seed=2, show_progress=False)
     _, m = nominal.nominal_response(frf.select(RANGES["F"]).response)
     assert nominal.degenerate_frequencies(m).size >= 1           # the case this test is about
-    doc = suite.build_suite(frf, log=lambda m: None)
+    # designed with the measurement's seed, as the seed-2 scale ramp's suite is (testsupport.ramp.board_for):
+    # one design of this FRF in the store for both
+    doc = suite.build_suite(frf, seed=2, log=lambda m: None)
     for name, r in doc["controllers"].items():
         assert 0 < r["rp_peak"] < 1 and r["stable"], name
         assert np.all(np.isfinite(r["nominal_plant"]["continuous"]["den"])), name
