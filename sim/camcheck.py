@@ -79,5 +79,11 @@ def cam_warnings(cam_profile_m, rpm: float, scale: float, params, what: str = "c
     from generator.core.cam import CamReference
 
     from .rigparams import load_rig
-    ref = CamReference(cam_profile_m, rpm=rpm, scale=scale)
-    return cam_demand(ref.samples, rpm, params or load_rig()).warnings(f"{what} at {rpm:g} r/min, scale {scale:g}")
+    n = 120000.0 / rpm
+    if abs(n - round(n)) < 1e-9:
+        samples = CamReference(cam_profile_m, rpm=rpm, scale=scale).samples
+    else:                                   # a revolution of no whole number of ticks: the dense table
+        from generator.core.cam import fourier_resample, synth_cam
+        base = synth_cam(200) if cam_profile_m is None else np.asarray(cam_profile_m, float)
+        samples = fourier_resample(base, 2048) * scale
+    return cam_demand(samples, rpm, params or load_rig()).warnings(f"{what} at {rpm:g} r/min, scale {scale:g}")

@@ -192,14 +192,22 @@ class Emulator(FirmwareLib):
         """n ticks, nothing recorded; returns the ticks since reset."""
         return int(self.lib.hc_emu_run(self.emu, int(n)))
 
-    def track(self, r_next: np.ndarray, divergence_m: float = DIVERGENCE_M) -> dict:
-        """len(r_next) ticks of closed-loop tracking in one C call (see hc_emu_track)."""
+    def track(self, r_next: np.ndarray, divergence_m: float = DIVERGENCE_M, master=None) -> dict:
+        """len(r_next) ticks of closed-loop tracking in one C call (see hc_emu_track); master, when
+        given, is the master encoder's reading at each tick (hc_emu_track_master)."""
         rn = np.ascontiguousarray(r_next, dtype=np.float64)
         n = rn.size
         r, y, v = np.zeros(n), np.zeros(n), np.zeros(n)
         reason = self.ffi.new("int32_t *")
         dp = lambda a: self.ffi.cast("double *", self.ffi.from_buffer(a))
-        done = int(self.lib.hc_emu_track(self.emu, n, dp(rn), float(divergence_m), dp(r), dp(y), dp(v), reason))
+        if master is not None:
+            mc = np.ascontiguousarray(master, dtype=np.uint32)
+            if mc.size != n:
+                raise ValueError(f"master counts: {mc.size} for {n} ticks")
+            done = int(self.lib.hc_emu_track_master(self.emu, n, self.ffi.cast("uint32_t *", self.ffi.from_buffer(mc)),
+                                                    dp(rn), float(divergence_m), dp(r), dp(y), dp(v), reason))
+        else:
+            done = int(self.lib.hc_emu_track(self.emu, n, dp(rn), float(divergence_m), dp(r), dp(y), dp(v), reason))
         return {"r_m": r[:done], "y_m": y[:done], "v_m": v[:done], "ticks": done, "reason": int(reason[0])}
 
     def track_cam(self, n_chunks: int, chunk: int, table, k0: int, divergence_m: float = DIVERGENCE_M) -> dict:
@@ -398,4 +406,162 @@ def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None,
         from generator.core.metrics_long import long_metrics
         out["long"] = long_metrics(recorded, n)
     return {"metrics": tracking_metrics(first, n, PAPER_CYCLES), "unstable": False, "reason": "",
+            "error_m": first, **out}
+
+
+# --- any master motion ---------------------------------------------------------------------------
+DENSE_TABLE_N = 2048
+"""Cam table points when the master does not turn one table point a tick (a speed whose revolution
+is not a whole number of ticks, or a speed that changes): the firmware interpolates the table
+linearly, and 2048 points keep that within 0.3 um of the band-limited lobe at full scale
+(h^2 / 8 max|x''| with h = 2 pi / 2048, x'' = 0.25 m/rad^2)."""
+
+
+def master_model(suite: dict, cam_profile_m, master, rig_params, scale: float = 1.0, names=None,
+                 supervision: str = "reference", interp: int | None = None) -> tuple[dict, dict, np.ndarray]:
+    """(firmware model, batch configuration, cam table) for a run with a master profile on the
+    dense table (any engine that runs the generated firmware: this emulator, PIL)."""
+    from generator.codegen.fwmodel import MEMORY_INTERP, build_firmware_model
+    from generator.core.cam import fourier_resample, synth_cam
+    from generator.core.master import ticks_per_rev
+    base = synth_cam(200) if cam_profile_m is None else np.asarray(cam_profile_m, float)
+    table = fourier_resample(base, DENSE_TABLE_N)
+    n_int = int(round(ticks_per_rev(master.rpm0)))
+    model = build_firmware_model(_suite_for_n(suite, n_int), controller_names(suite, names), table,
+                                 suite_hash=str(suite.get("content_hash", "unhashed")), n_per_rev=n_int,
+                                 interp=MEMORY_INTERP if interp is None else int(interp))
+    cfg = batch_config_supervised(rig_params.values["encoder_resolution"], table.size, scale, supervision)
+    return model, cfg, table
+
+
+def master_library(suite: dict, cam_profile_m, master, rig_params, scale: float = 1.0, names=None,
+                   supervision: str = "reference", interp: int | None = None, target: str = "host"):
+    """(library, model, table) for a run with this master profile (generator.core.master): the
+    per-speed table of case_library when the master is a constant whose revolution is a whole
+    number of ticks (one table point a tick, as the paper's runs), else the dense table."""
+    from generator.core.master import ticks_per_rev
+    n_nom = ticks_per_rev(master.rpm0)
+    if master.is_constant and abs(n_nom - round(n_nom)) < 1e-9 and interp is None and target == "host":
+        lib, model = case_library(suite, cam_profile_m, master.rpm0, rig_params, scale, names=names,
+                                  supervision=supervision)
+        return lib, model, np.asarray(model["cam"]["table_m"])
+    model, cfg, table = master_model(suite, cam_profile_m, master, rig_params, scale, names, supervision, interp)
+    return build_library(model, cfg, target=target), model, table
+
+
+def angle_cycles(error_m: np.ndarray, rev: np.ndarray, r0: int, r1: int, m: int) -> np.ndarray:
+    """The error on m angle points a revolution for revolutions r0 .. r1 - 1 (linear in time
+    between ticks; rev is the master angle at each tick, revolutions, ascending)."""
+    grid = (np.arange(r0 * m, r1 * m) + 0.0) / m
+    return np.interp(grid, rev, error_m)
+
+
+class MasterRun:
+    """One emulated board + rig tracking the cam while the master follows `master`; run_revs(k)
+    runs until the master has turned k more revolutions and returns the error on m points a
+    revolution (angle_cycles).  Every tick's error and angle are kept (err, rev)."""
+
+    def __init__(self, suite: dict, case, master, rig_params=None, cam_profile_m=None,
+                 supervision: str = "reference", interp: int | None = None, m_per_rev: int | None = None,
+                 target: str = "host"):
+        from generator.core.master import ticks_per_rev
+
+        from .rigparams import load_rig
+        self.params = rig_params or load_rig()
+        plugins = firmware_case_plugins(suite, case)
+        self.master = master
+        lib, self.model, self.table = master_library(suite, cam_profile_m, master, self.params, case.scale,
+                                                     supervision=supervision, interp=interp, target=target)
+        self.cpr = MASTER_COUNTS_PER_TICK * self.table.size
+        self.emu = Emulator(lib, self.params, seed=case.seed, n_per_rev=self.table.size)
+        self._check = configure(self.emu, self.emu.controller_names().index(case.controller), plugins)
+        self.scale = float(case.scale)
+        self.m = int(m_per_rev or round(ticks_per_rev(master.rpm0)))
+        self.k = 0
+        self.revs_done = 0
+        self.err: list[np.ndarray] = []
+        self.rev_k: list[np.ndarray] = []
+        self.reason = ""
+
+    def _ref(self, rev: np.ndarray) -> np.ndarray:
+        t = self.table
+        x = np.mod(rev, 1.0) * t.size
+        i = np.floor(x).astype(int) % t.size
+        return self.scale * (t[i] + (x - np.floor(x)) * (t[(i + 1) % t.size] - t[i]))
+
+    def run_ticks(self, n: int) -> tuple[np.ndarray, str]:
+        from generator.core.timebase import TICK_S
+        k = self.k + np.arange(n)
+        counts = np.ascontiguousarray(self.master.counts(self.k, n, self.cpr))
+        rev = self.master.rev(k * TICK_S)
+        r_next = self._ref(self.master.rev((k + 1) * TICK_S))
+        rec = self.emu.track(r_next, master=counts)
+        if self.k == 0:
+            self._check()
+        done = rec["ticks"]
+        self.k += done
+        e = rec["r_m"] - rec["y_m"]
+        self.err.append(e)
+        self.rev_k.append(rev[:done])
+        why = ""
+        first = self.emu.sig.first_fault
+        if first:
+            why = f"fault: {fault_name(first)}"
+        elif rec["reason"]:
+            why = f"diverged at t = {(self.k - 1) * self.emu.dt:.3f} s ({REASONS[rec['reason']]})"
+        self.reason = why
+        return e, why
+
+    def run_revs(self, k_revs: int) -> tuple[np.ndarray, str]:
+        """Run until the master passes revolution revs_done + k_revs (plus a tick to interpolate)."""
+        from generator.core.timebase import TICK_S
+        target = self.revs_done + int(k_revs)
+        lo, hi = self.k, self.k + 64
+        while self.master.rev(hi * TICK_S) < target:   # first tick at or past the target angle
+            lo, hi = hi, hi * 2
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (mid, hi) if self.master.rev(mid * TICK_S) < target else (lo, mid)
+        _, why = self.run_ticks(hi + 1 - self.k)
+        if why:
+            return np.zeros(0), why
+        e, rev = np.concatenate(self.err), np.concatenate(self.rev_k)
+        out = angle_cycles(e, rev, self.revs_done, target, self.m)
+        self.revs_done = target
+        return out, ""
+
+    def error_and_angle(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.concatenate(self.err), np.concatenate(self.rev_k)
+
+
+def run_master_case_c(suite: dict, case, master, rig_params=None, cam_profile_m=None,
+                      supervision: str = "reference", interp: int | None = None) -> dict:
+    """run_case_c with the master following `master` (generator.core.master.MasterProfile): until
+    steady state (sim.steady, on revolutions of the master), then the paper's five revolutions
+    (or case.long_cycles), the metrics on the error at m = round(N) angle points a revolution.
+    A constant speed with a whole number of ticks a revolution is run_case_c itself."""
+    from generator.core.master import ticks_per_rev
+    from generator.core.metrics import PAPER_CYCLES, tracking_metrics
+
+    from .steady import settle_and_record
+    n_nom = ticks_per_rev(master.rpm0)
+    if master.is_constant and abs(n_nom - round(n_nom)) < 1e-9 and interp is None:
+        from dataclasses import replace
+        return run_case_c(suite, replace(case, rpm=master.rpm0), rig_params, cam_profile_m, supervision)
+    t0 = time.perf_counter()
+    run = MasterRun(suite, case, master, rig_params, cam_profile_m, supervision, interp)
+    n_rec = max(PAPER_CYCLES, int(getattr(case, "long_cycles", 0)))
+    st = settle_and_record(run.run_revs, run.m, case.settle_cycles, n_rec)
+    out = {"engine": "c", "sim_s": run.k * run.emu.dt, "wall_s": time.perf_counter() - t0,
+           "settle_cycles": st.settle_cycles, "steady": st.steady,
+           "fault": fault_name(run.emu.sig.first_fault), "saturation": run.emu.saturation(),
+           "m_per_rev": run.m}
+    if st.reason:
+        return {"metrics": {}, "unstable": True, "error_m": None, "reason": st.reason, **out}
+    recorded = st.error_m[-n_rec * run.m:]
+    first = recorded[:PAPER_CYCLES * run.m]
+    if n_rec > PAPER_CYCLES:
+        from generator.core.metrics_long import long_metrics
+        out["long"] = long_metrics(recorded, run.m)
+    return {"metrics": tracking_metrics(first, run.m, PAPER_CYCLES), "unstable": False, "reason": "",
             "error_m": first, **out}

@@ -589,6 +589,78 @@ def run_case_pil(suite: dict, case, rig_params=None, cam_profile_m=None, progres
             "error_m": last, "error_all_m": st.error_m, **out}
 
 
+def run_master_case_pil(suite: dict, case, master, rig_params=None, cam_profile_m=None,
+                        timeout_s: float = REPLY_TIMEOUT_S) -> dict:
+    """sim.emulator.run_master_case_c with the firmware on the emulated M4 (lock-step): the
+    master's counts from `master` (generator.core.master.MasterProfile) tick by tick, the dense
+    cam table of the emulator's master runs (emulator.master_model), the error on round(N) angle
+    points a revolution.  The reference the error is taken against is the firmware's own (the
+    table by master counts, hc_ctrl.c cam_at)."""
+    from generator.codegen import fwmodel
+    from generator.core import wire as pr
+    from generator.core.metrics import PAPER_CYCLES, tracking_metrics
+    from generator.core.timebase import TICK_S
+
+    from . import emulator as em
+    from .rig import Rig
+    from .rigparams import load_rig
+    from .steady import settle_and_record
+    from .tracking import PyMasterRun
+
+    plugins = em.firmware_case_plugins(suite, case, after="; the baseline has no firmware")
+    why = missing_tools()
+    if why:
+        raise NumericalError(f"PIL needs {why}")
+    params = rig_params or load_rig()
+    model, config, table = em.master_model(suite, cam_profile_m, master, params, case.scale)
+    elf = build_image(model, config)
+    names = fwmodel.board_names(model)
+    cpr = em.MASTER_COUNTS_PER_TICK * table.size
+    res = params.values["encoder_resolution"]
+    rig = Rig(params, seed=case.seed)
+    ref = PyMasterRun.__new__(PyMasterRun)             # only its cam_at (the firmware's table rule)
+    ref.table, ref.cpr = table, cpr
+    m = int(round(120000.0 / master.rpm0))
+    state = {"k": 0, "enc": int(math.floor(rig.state()[_x_p_index()] / res + 0.5)), "revs": 0}
+    err, revk = [], []
+    t_start = time.perf_counter()
+    with PilTarget(elf, timeout_s=timeout_s) as tgt:
+        tgt.command(pr.encode_set_controller, names.index(case.controller))
+        tgt.command(pr.encode_set_plugins, "rc" in plugins, "ff" in plugins)
+
+        def run_revs(k_revs: int):
+            target = state["revs"] + int(k_revs)
+            why = ""
+            while master.rev(np.array([state["k"] * TICK_S]))[0] < target + TICK_S * master.rpm0 / 60:
+                k = state["k"]
+                count = int(master.counts(k, 1, cpr)[0])
+                out = tgt.step(state["enc"], count)
+                v = float(out["v3m_m"])
+                err.append(case.scale * ref._cam_at(count * table.size) - state["enc"] * res)
+                revk.append(float(master.rev(np.array([k * TICK_S]))[0]))
+                o = rig.step(v)
+                state["enc"] = max(-2 ** 31, min(2 ** 31 - 1, int(o.encoder_counts)))
+                state["k"] = k + 1
+                if not math.isfinite(o.encoder_m) or abs(err[-1]) > em.DIVERGENCE_M or rig.stop_hits:
+                    why = f"diverged at t = {k * params.dt:.3f} s"
+                    break
+            if why:
+                return np.zeros(0), why
+            out_e = em.angle_cycles(np.array(err), np.array(revk), state["revs"], target, m)
+            state["revs"] = target
+            return out_e, ""
+
+        st = settle_and_record(run_revs, m, case.settle_cycles, PAPER_CYCLES)
+        tgt.settle_commands()
+    out = {"engine": "pil", "sim_s": state["k"] * params.dt, "wall_s": time.perf_counter() - t_start,
+           "settle_cycles": st.settle_cycles, "steady": st.steady, "ticks": state["k"]}
+    if st.reason:
+        return {"metrics": {}, "unstable": True, "error_m": None, "reason": st.reason, **out}
+    last = st.error_m[-PAPER_CYCLES * m:]
+    return {"metrics": tracking_metrics(last, m, PAPER_CYCLES), "unstable": False, "reason": "",
+            "error_m": last, **out}
+
+
 def _x_p_index() -> int:
     """Index of the piston position in the rig state (rig.h's enum, HC_X_P)."""
     from .native import CSRC

@@ -139,3 +139,116 @@ def run_case(suite: dict, case: TrackingCase, rig_params=None, cam_profile_m=Non
     if case.long_cycles:
         out["long"] = res.long
     return out
+
+
+# --- any master motion: the Python twin of sim.emulator.MasterRun --------------------------------
+class PyMasterRun:
+    """The Python reference loop with the master following `master`, doing what the generated
+    firmware does tick by tick: the reference from the cam table by master counts (linear between
+    points, hc_ctrl.c cam_at), the preview extrapolated at the master's last advance, and the
+    repetitive memory's period from the master-lag block (generator.reference.blocks.MasterLag).
+    The table, counts per revolution and period bounds are the emulator's (sim.emulator
+    .master_library and generator.codegen.render.master_block), so the two engines run the same
+    experiment; run_revs(k) as MasterRun.run_revs."""
+
+    def __init__(self, suite: dict, case, master, rig_params=None, cam_profile_m=None):
+        from generator.codegen.render import LAG_DEADBAND_TICKS, master_block
+        from generator.codegen.fwmodel import speed_range
+        from generator.core.cam import fourier_resample, synth_cam
+        from generator.core.master import ticks_per_rev
+        from generator.reference.blocks import MasterLag, RepetitiveController
+        from generator.reference.controllers import plugin_designs, reference_controller
+
+        from .emulator import DENSE_TABLE_N, MASTER_COUNTS_PER_TICK
+        self.master = master
+        lo, hi = speed_range(suite)
+        mb = master_block({"master": {"rpm_min": lo, "rpm_max": hi, "interp": 4}})
+        base = synth_cam(200) if cam_profile_m is None else np.asarray(cam_profile_m, float)
+        self.table = fourier_resample(base, DENSE_TABLE_N)
+        self.cpr = MASTER_COUNTS_PER_TICK * self.table.size
+        n_int = int(round(ticks_per_rev(master.rpm0)))
+        entry = suite["controllers"][case.controller]
+        self.ctrl = reference_controller(entry, case.plugins, n_int)
+        if self.ctrl.rc is not None:
+            rc_des, _ = plugin_designs(entry, n_int)
+            self.ctrl.rc = RepetitiveController(rc_des, n_max=mb["lag_max"], interp=mb["interp"])
+        self.lag = MasterLag(self.cpr, mb["lag_min"], mb["lag_max"], n_int, LAG_DEADBAND_TICKS)
+        self.scale = float(case.scale)
+        self.rig = Rig(rig_params, seed=case.seed)
+        self.m = n_int
+        self.k = 0
+        self.revs_done = 0
+        self.enc = 0.0
+        self.prev_count = None
+        self.err: list[np.ndarray] = []
+        self.rev_k: list[np.ndarray] = []
+
+    def _cam_at(self, ph: int) -> float:
+        n, cpr = self.table.size, self.cpr
+        i = ph // cpr
+        f = ph - i * cpr
+        t0 = self.table[i]
+        return float(t0 + f * (1.0 / cpr) * (self.table[(i + 1) % n] - t0))
+
+    def run_ticks(self, n: int) -> tuple[np.ndarray, str]:
+        from generator.core.timebase import TICK_S
+        counts = self.master.counts(self.k, n, self.cpr)
+        rev = self.master.rev((self.k + np.arange(n)) * TICK_S)
+        e = np.zeros(n)
+        p = self.ctrl.preview
+        nt, period = self.table.size, self.table.size * self.cpr
+        for j in range(n):
+            c = int(counts[j])
+            d = 0 if self.prev_count is None else (c - self.prev_count) % self.cpr
+            dph = self.cpr if self.k == 0 else d * nt
+            self.prev_count = c
+            lag = self.lag.step(c)
+            if self.ctrl.rc is not None:
+                self.ctrl.rc.set_lag(lag)
+            ph = c * nt
+            prev = np.empty(p + 1)
+            for i in range(p + 1):
+                prev[i] = self.scale * self._cam_at(ph)
+                ph = (ph + dph) % period
+            e[j] = prev[0] - self.enc
+            u = self.ctrl.step(prev, self.enc)
+            self.enc = self.rig.step(u).encoder_m
+            self.k += 1
+            if not np.isfinite(self.enc) or abs(e[j]) > 0.02 or self.rig.stop_hits:
+                self.err.append(e[:j + 1])
+                self.rev_k.append(rev[:j + 1])
+                return e[:j + 1], f"diverged at t = {(self.k - 1) * TICK_S:.3f} s"
+        self.err.append(e)
+        self.rev_k.append(rev)
+        return e, ""
+
+    def run_revs(self, k_revs: int) -> tuple[np.ndarray, str]:
+        from generator.core.timebase import TICK_S
+
+        from .emulator import angle_cycles
+        target = self.revs_done + int(k_revs)
+        lo, hi = self.k, self.k + 64
+        while self.master.rev(hi * TICK_S) < target:
+            lo, hi = hi, hi * 2
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (mid, hi) if self.master.rev(mid * TICK_S) < target else (lo, mid)
+        _, why = self.run_ticks(hi + 1 - self.k)
+        if why:
+            return np.zeros(0), why
+        out = angle_cycles(np.concatenate(self.err), np.concatenate(self.rev_k), self.revs_done, target, self.m)
+        self.revs_done = target
+        return out, ""
+
+
+def run_master_case(suite: dict, case, master, rig_params=None, cam_profile_m=None) -> dict:
+    """sim.emulator.run_master_case_c on the Python reference loop (PyMasterRun)."""
+    from generator.core.metrics import tracking_metrics
+    run = PyMasterRun(suite, case, master, rig_params, cam_profile_m)
+    n_rec = max(PAPER_CYCLES, int(getattr(case, "long_cycles", 0)))
+    st = settle_and_record(run.run_revs, run.m, case.settle_cycles, n_rec)
+    if st.reason:
+        return {"metrics": {}, "unstable": True, "reason": st.reason, "settle_cycles": st.settle_cycles}
+    first = st.error_m[-n_rec * run.m:][:PAPER_CYCLES * run.m]
+    return {"metrics": tracking_metrics(first, run.m, PAPER_CYCLES), "unstable": False, "reason": "",
+            "settle_cycles": st.settle_cycles, "steady": st.steady, "error_m": first, "engine": "python"}

@@ -9,8 +9,15 @@ from generator.core.errors import InputError
 def add_inputs(p) -> None:
     p.add_argument("--suite", required=True, help="suite JSON written by `hydracam design`")
     p.add_argument("--rig", help="rig TOML (default: the embedded default rig)")
-    p.add_argument("--cam", help="cam profile CSV with header angle_deg,lift_mm (default: the synthesised lobe)")
-    p.add_argument("--rpm", type=float, default=600.0, help="master speed, r/min (N = 120000 / rpm must be an integer)")
+    p.add_argument("--cam", help="cam profile CSV: angle_deg,lift_mm points (equidistant or not), or "
+                                      "angle_deg,lift_mm,vel_mm_per_deg,acc_mm_per_deg2 points joined by "
+                                      "quintic segments (default: the synthesised lobe)")
+    p.add_argument("--rpm", type=float, default=600.0,
+                   help="master speed, r/min, any real value in the suite's speed range (250-900 by default); "
+                        "a revolution that is not a whole number of ticks runs on the C engine")
+    p.add_argument("--master", default=None,
+                   help="master profile instead of a constant --rpm (track --engine c): ramp:R0:R1:SECONDS[:T0], "
+                        "step:R0:R1:T0, ripple:R:FRACTION:HZ, csv:PATH (time_s,angle_deg or time_s,rpm)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--settle-cycles", type=int, default=None,
                    help="cycles run before the five recorded ones (default: until steady state, "
@@ -18,17 +25,51 @@ def add_inputs(p) -> None:
 
 
 def read_inputs(args):
-    from generator.core.cam import load_cam_csv, points_per_rev
+    from generator.core.cam import load_cam_file
     from generator.core.suitefile import load_suite
     from sim.rigparams import load_rig
 
     suite = load_suite(args.suite)
     params = load_rig(args.rig) if args.rig else None
-    n = points_per_rev(args.rpm)
-    cam = load_cam_csv(args.cam, n) if args.cam else None
+    master = master_profile(args, suite)
+    n = _cam_points(master)
+    cam = load_cam_file(args.cam, n) if args.cam else None
     if args.settle_cycles is not None and args.settle_cycles < 1:
         raise InputError("--settle-cycles: at least 1")
     return suite, params, cam
+
+
+def master_profile(args, suite: dict):
+    """The run's master profile (--master, else a constant --rpm), refused with one line when it
+    leaves the suite's speed range (generator.codegen.fwmodel.speed_range)."""
+    from generator.codegen.fwmodel import speed_range
+    from generator.core.master import check_speed, constant, parse_master
+
+    spec = getattr(args, "master", None)
+    prof = parse_master(spec) if spec else constant(args.rpm)
+    batch = getattr(args, "command", "track") != "emulate" or getattr(args, "batch", False)
+    if not prof.is_constant and (getattr(args, "command", "track") not in ("track", "pil", "emulate") or not batch):
+        raise InputError("--master: `track --engine c`, `emulate --batch` and lock-step `pil` run master "
+                         "profiles; give a constant --rpm")
+    t_end = max(prof.t0_s + prof.duration_s, prof.table_t_s[-1] if prof.table_t_s else 0.0, 1.0)
+    lo, hi = prof.speed_bounds(t_end)
+    check_speed(lo, hi, speed_range(suite), "--master" if spec else "--rpm")
+    return prof
+
+
+def whole_ticks(prof) -> bool:
+    """A constant master whose revolution is a whole number of ticks (one table point a tick)."""
+    from generator.core.master import ticks_per_rev
+    n = ticks_per_rev(prof.rpm0)
+    return prof.is_constant and abs(n - round(n)) < 1e-9
+
+
+def _cam_points(prof) -> int:
+    from generator.core.master import ticks_per_rev
+    if whole_ticks(prof):
+        return int(round(ticks_per_rev(prof.rpm0)))
+    from sim.emulator import DENSE_TABLE_N
+    return DENSE_TABLE_N
 
 
 def check_controller(suite: dict, name: str) -> None:

@@ -53,11 +53,16 @@ def _batch(args, suite, params, cam) -> int:
     from sim.emulator import run_case_c
     from sim.table3 import METRIC_KEYS
 
-    from .common import tracking_case, unstable_label, warn_cam, warn_saturation
+    from .common import master_profile, tracking_case, unstable_label, warn_cam, warn_saturation, whole_ticks
 
     case = tracking_case(args, suite, "--batch needs --controller")
-    warn_cam(cam, args.rpm, case.scale, params)
-    res = run_case_c(suite, case, params, cam)
+    master = master_profile(args, suite)
+    warn_cam(cam, master.speed_bounds(master.t0_s + master.duration_s + 1.0)[1], case.scale, params)
+    if whole_ticks(master):
+        res = run_case_c(suite, case, params, cam)
+    else:                                   # a master profile, or a revolution of no whole number of ticks
+        from sim.emulator import run_master_case_c
+        res = run_master_case_c(suite, case, master, params, cam)
     warn_saturation(res, case.label())
     if res["engine"] == "c":
         speed = (f"{res['engine']} engine: {res['sim_s']:.2f} s simulated in {res['wall_s']:.3f} s "

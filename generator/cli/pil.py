@@ -73,6 +73,10 @@ def _lockstep(args, suite, params, cam) -> int:
     from .common import tracking_case, unstable_label
 
     case = tracking_case(args, suite, "--controller is required (lock-step PIL runs one Table III case)")
+    from .common import master_profile, whole_ticks
+    master = master_profile(args, suite)
+    if not whole_ticks(master):
+        return _lockstep_master(args, suite, params, cam, case, master)
 
     def hooks(tgt):
         _say(f"{pil.QEMU} -M {pil.MACHINE} pid {tgt.qemu.pid} booted {tgt.qemu.elf}")
@@ -182,4 +186,46 @@ def _free(args, suite, params, cam) -> int:
     if board.error is not None:
         print(f"hydracam pil: failed: {board.error}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _lockstep_master(args, suite, params, cam, case, master) -> int:
+    """Lock-step PIL with a master profile (--master, or an --rpm of no whole number of ticks a
+    revolution), against the emulator's generic-f32 build (the target's arithmetic) on the same
+    profile: the metrics of both and their relative difference."""
+    from sim import pil
+    from sim.emulator import MasterRun
+    from sim.steady import settle_and_record
+    from generator.core.metrics import PAPER_CYCLES, tracking_metrics
+    from sim.table3 import METRIC_KEYS
+
+    timeout = pil.REPLY_TIMEOUT_S if args.reply_timeout is None else args.reply_timeout
+    if not 0 < timeout <= 60:
+        raise InputError(f"--reply-timeout: must be in (0, 60] s, got {timeout:g}")
+    _say(f"master {master.label()}: lock-step on {pil.MACHINE}")
+    res = pil.run_master_case_pil(suite, case, master, params, cam, timeout_s=timeout)
+    out = {"controller": case.controller, "scale": case.scale, "plugins": ",".join(case.plugins),
+           "master": master.label(), "sim_s": round(res["sim_s"], 4), "wall_s": round(res["wall_s"], 3),
+           "settle_cycles": res["settle_cycles"]}
+    if res["unstable"]:
+        out.update({"unstable": True, "reason": res["reason"]})
+        print(json.dumps(out) if args.json else f"{case.label()} on the target: {res['reason']}")
+        return 1
+    out.update({k: round(float(res["metrics"][k]), 4) for k in METRIC_KEYS})
+    if not args.no_compare:
+        run = MasterRun(suite, case, master, params, cam, target="generic-f32")
+        st = settle_and_record(run.run_revs, run.m, res["settle_cycles"], PAPER_CYCLES)
+        if st.reason:
+            out["host_f32"] = {"unstable": True, "reason": st.reason}
+        else:
+            hm = tracking_metrics(st.error_m[-PAPER_CYCLES * run.m:], run.m, PAPER_CYCLES)
+            out["host_f32"] = {k: round(float(hm[k]), 4) for k in METRIC_KEYS}
+            out["rms_rel_diff"] = round(abs(res["metrics"]["rms_um"] - hm["rms_um"]) / hm["rms_um"], 6)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        m = res["metrics"]
+        print(f"{case.label()} ({master.label()}) on the target: max {m['max_um']:.1f} um, RMS {m['rms_um']:.2f} um"
+              + (f"; emulator generic-f32 RMS {out['host_f32'].get('rms_um', float('nan')):.2f} um"
+                 if "host_f32" in out else ""))
     return 0

@@ -7,7 +7,10 @@ import json
 from generator.core.paper import SCALES as PAPER_SCALES
 from generator.reference.controllers import BASELINE
 
-from .common import add_inputs, read_inputs, tracking_case, unstable_label, warn_cam, warn_saturation
+from generator.core.errors import InputError
+
+from .common import (add_inputs, master_profile, read_inputs, tracking_case, unstable_label, warn_cam,
+                     warn_saturation, whole_ticks)
 
 def register(sub) -> None:
     t = sub.add_parser("track", help="one cam-tracking run on the rig, Table III metrics",
@@ -28,8 +31,19 @@ def run(args: argparse.Namespace) -> int:
 
     suite, params, cam = read_inputs(args)
     case = tracking_case(args, suite, "--controller is required")
-    warn_cam(cam, args.rpm, case.scale, params)
-    res = run_one(suite, case, params, cam, args.engine)
+    master = master_profile(args, suite)
+    if not whole_ticks(master):
+        if args.engine != "c":
+            raise InputError(f"--engine python runs revolutions of a whole number of ticks only (120000 / rpm an integer); "
+                             f"use --engine c for {master.label()}")
+        if case.controller == BASELINE:
+            raise InputError(f"the baseline {BASELINE} runs on the Python engine: give a whole-tick --rpm")
+    warn_cam(cam, master.speed_bounds(master.t0_s + master.duration_s + 1.0)[1], case.scale, params)
+    if whole_ticks(master):
+        res = run_one(suite, case, params, cam, args.engine)
+    else:
+        from sim.emulator import run_master_case_c
+        res = run_master_case_c(suite, case, master, params, cam)
     warn_saturation(res, case.label())
     if res["unstable"]:
         if args.json:

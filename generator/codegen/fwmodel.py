@@ -1,4 +1,4 @@
-"""Suite JSON -> the flat firmware model the C templates render (schema "hydracam-fwmodel/2").
+"""Suite JSON -> the flat firmware model the C templates render (schema "hydracam-fwmodel/3").
 
 Why a separate model: the templates must not do arithmetic.  Everything the C needs (biquad
 rows, repetitive taps g = M * Q with their lead and 1/B^+ sections, ZPETC numerator and B^a, cam table) is computed
@@ -12,6 +12,7 @@ import numpy as np
 
 from generator.core import records
 from generator.core.errors import InputError, NumericalError
+from generator.core.master import SPEED_RANGE_RPM, ticks_per_rev
 from generator.core.timebase import TICK_S
 from generator.core import wire as protocol
 
@@ -20,7 +21,14 @@ from generator.design import repetitive
 
 from . import selection
 
-SCHEMA = "hydracam-fwmodel/2"      # 2: the repetitive 1/B^+ as DF2T sections (`sec`), not a recursion (`bp`)
+SCHEMA = "hydracam-fwmodel/3"      # 2: the repetitive 1/B^+ as DF2T sections (`sec`), not a recursion (`bp`); 3: the master's speed range (`master`)
+MEMORY_INTERP = 4          # cubic Lagrange between ticks (measured against linear: docs/camming.md)
+
+
+def speed_range(suite: dict) -> tuple[float, float]:
+    """The master speeds (r/min) a suite serves: its own speed_range_rpm, else the project's."""
+    rng = suite.get("speed_range_rpm") if isinstance(suite, dict) else None
+    return (float(rng[0]), float(rng[1])) if rng else SPEED_RANGE_RPM
 GENERATOR_VERSION = "0.1.0"
 DT_S = TICK_S
 U_LIMIT_M = 0.02
@@ -120,11 +128,15 @@ def board_names(model: dict) -> list[str]:
 
 
 def build_firmware_model(suite: dict, controllers: list[str], cam_table_m: np.ndarray, *,
-                         suite_hash: str, u_limit_m: float = U_LIMIT_M, validation: dict | None = None) -> dict:
+                         suite_hash: str, u_limit_m: float = U_LIMIT_M, validation: dict | None = None,
+                         n_per_rev: int | None = None, speed_range_rpm=None, interp: int = MEMORY_INTERP) -> dict:
     """Flat, JSON-able model: one entry per generated controller, in the order given.
 
     validation: the results of `hydracam validate` for this suite (or None): which controllers
-    the automatic selection may use (generator.codegen.selection)."""
+    the automatic selection may use (generator.codegen.selection).  n_per_rev: the repetitive
+    period at the nominal speed (default: the cam table's length, one point a tick); the
+    firmware's period then follows the master over speed_range_rpm (default the suite's range,
+    generator.core.master.SPEED_RANGE_RPM), interpolated by `interp` points."""
     recs = _controller_records(suite)
     if not controllers:
         raise InputError("no controllers selected")
@@ -145,17 +157,26 @@ def build_firmware_model(suite: dict, controllers: list[str], cam_table_m: np.nd
     dt = float(suite.get("sample_time_s", DT_S))
     if abs(dt - DT_S) > 1e-12:
         raise InputError(f"suite sample time {dt} s; the firmware runs at {DT_S} s")
+    n_nom = int(cam.size if n_per_rev is None else n_per_rev)
+    lo, hi = speed_range(suite) if speed_range_rpm is None else (float(speed_range_rpm[0]), float(speed_range_rpm[1]))
+    if not 0 < lo <= hi:
+        raise InputError(f"speed range {lo:g}-{hi:g} r/min: need 0 < lowest <= highest")
     out = []
     for name in controllers:
         rec = recs[name]
-        plug = _plugins_for(name, rec, cam.size, dt)
+        plug = _plugins_for(name, rec, n_nom, dt)
+        rc = _rc_record(name, plug["rc"], n_nom)
+        if ticks_per_rev(hi) < rc["g_lead"] + 2:
+            raise InputError(f"controller {name}: at {hi:g} r/min a revolution ({ticks_per_rev(hi):.4g} ticks) "
+                             f"is shorter than the repetitive advance {rc['g_lead']} + 2 (lower the top speed)")
         out.append({"name": name, "sos": _sos_rows(name, rec["kfb_sos"]),
-                    "rc": _rc_record(name, plug["rc"], cam.size), "ff": _ff_record(name, plug["ff"])})
+                    "rc": rc, "ff": _ff_record(name, plug["ff"])})
     model = {
         "schema": SCHEMA, "suite_hash": str(suite_hash), "generator_version": GENERATOR_VERSION,
         "dt": DT_S, "cam": {"n": int(cam.size), "table_m": _floats(cam)},
         "u_limit_m": float(u_limit_m), "controllers": out,
         "selection": selection.build_selection(recs, list(controllers), cam, validation),
+        "master": {"rpm_min": lo, "rpm_max": hi, "interp": int(interp)},
     }
     record(model)
     return model

@@ -88,6 +88,7 @@ DEFAULT_CONFIG = {
                                     # proportional to the reference; tests/test_firmware_auto_ramp.py)
     "rc_follow_min_scale": 0.1,     # ... between scales of at least this (below it the LVDT noise, not the
                                     # cam, sets the error: the memory would not scale, README results)
+    "master_speed_check": 1,        # 1: a master outside the build's speed range while tracking is the MASTER_SPEED fault
     "auto_rc_transfer": 0,          # automatic switches reset the repetitive memory (keep: 1.4 mm after E -> D
                                     # on the scale ramp; reset: within the incoming controller's own error),
                                     # measured: tests/test_firmware_auto_ramp.py
@@ -148,13 +149,36 @@ def _crc_entry(i: int) -> int:
     return crc
 
 
+LAG_DEADBAND_TICKS = 0.01   # 6x the count quantisation's jitter at 540 r/min (1/590 tick); see hc_ctrl.c master_lag
+
+
+def master_block(model: dict) -> dict:
+    """The master-lag block's constants: the speed range's periods (with 0.1 % for the count
+    quantisation: the fault bounds), its history and interpolator (a model without a master
+    record: the project's speed range)."""
+    from generator.core.master import SPEED_RANGE_RPM, ticks_per_rev
+    m = model.get("master") or {"rpm_min": SPEED_RANGE_RPM[0], "rpm_max": SPEED_RANGE_RPM[1], "interp": 4}
+    lag_min = ticks_per_rev(m["rpm_max"]) * (1 - 1e-3)
+    lag_max = ticks_per_rev(m["rpm_min"]) * (1 + 1e-3)
+    return {"rpm_min": float(m["rpm_min"]), "rpm_max": float(m["rpm_max"]), "interp": int(m.get("interp", 4)),
+            "lag_min": lag_min, "lag_max": lag_max, "hist": int(math.ceil(lag_max)) + 2,
+            "deadband": LAG_DEADBAND_TICKS}
+
+
 def _sizes(model: dict) -> dict:
     cs = model["controllers"]
     ns = {c["rc"]["n"] for c in cs}
     if len(ns) != 1:
         raise InputError(f"all controllers must share the repetitive period N, got {sorted(ns)}")
+    mb = master_block(model)
+
+    def rc_size(rc) -> int:        # the longest period of the speed range, its tail, the interpolator's 2 + 1
+        tail = max(len(rc["g_taps"]) - 1 - rc["g_lead"], len(rc["q_taps"]) - 1 - rc["q_lead"], 0)
+        return max(rc["size"], int(math.ceil(mb["lag_max"])) + tail + 3, len(rc["g_taps"]))
     return {"max_stages": max(len(c["sos"]) for c in cs), "rc_n": ns.pop(),
-            "rc_size": max(c["rc"]["size"] for c in cs), "p_max": max(c["ff"]["p"] for c in cs),
+            "rc_size": max(rc_size(c["rc"]) for c in cs), "rc_full": max(c["rc"]["size"] for c in cs),
+            "rc_ysize": max(rc_size(c["rc"]) for c in cs) if any(c["rc"].get("sec") for c in cs) else 1,
+            "p_max": max(c["ff"]["p"] for c in cs),
             "hist_max": max(1, max(c["ff"]["hist_len"] for c in cs)),
             "uhist_max": max(1, max(len(c["ff"]["b_a"]) - 1 for c in cs)),
             "bp_max": max(1, max(2 * len(c["rc"].get("sec", [])) for c in cs))}
@@ -187,7 +211,7 @@ def render(model: dict, target: str, out_dir, config: dict | None = None) -> lis
     tgt = TARGETS[target]
     ctx = {
         "selection_rows": selection.describe(model["selection"]),
-        "model": model, "target": tgt, "cfg": cfg, "sizes": _sizes(model), "proto": protocol.c_model(),
+        "model": {**model, "master": master_block(model)}, "target": tgt, "cfg": cfg, "sizes": _sizes(model), "proto": protocol.c_model(),
         "pil": protocol.pil_c_model(),
         "crc_table": [_crc_entry(i) for i in range(256)],
         "proto_tlm_batch": protocol.BY_NAME["telemetry"].max_records,

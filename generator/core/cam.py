@@ -219,6 +219,98 @@ def load_cam_csv(path, n: int = 200, max_harmonic: int | None = None) -> np.ndar
     return _resample(ang, lift, n) * 1e-3
 
 
+POLY5_HEADER = ("angle_deg", "lift_mm", "vel_mm_per_deg", "acc_mm_per_deg2")
+C2_TOL = 1e-9
+
+
+def cam_file_header(path) -> tuple:
+    """The header row of a cam CSV (stripped), to choose its format; an InputError if unreadable."""
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            first = fh.readline()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot open cam file ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: row 1: not UTF-8 text; expected a CSV file") from None
+    return tuple(c.strip().lstrip("\ufeff") for c in first.strip().split(","))
+
+
+def load_cam_file(path, n: int = 200, max_harmonic: int | None = None) -> np.ndarray:
+    """A cam in either format, resampled to n points a revolution (m): angle_deg,lift_mm points
+    (equidistant or not: load_cam_csv) or angle_deg,lift_mm,vel_mm_per_deg,acc_mm_per_deg2 points
+    joined by quintic segments (load_cam_poly5)."""
+    if cam_file_header(path) == POLY5_HEADER:
+        return load_cam_poly5(path, n)
+    return load_cam_csv(path, n, max_harmonic)
+
+
+def quintic(x0, v0, a0, x1, v1, a1, h):
+    """Coefficients c0..c5 (ascending powers of t in [0, h]) of the quintic with position,
+    velocity and acceleration x0, v0, a0 at t = 0 and x1, v1, a1 at t = h."""
+    d = x1 - x0 - v0 * h - 0.5 * a0 * h * h
+    dv = v1 - v0 - a0 * h
+    da = a1 - a0
+    c3 = (10 * d - 4 * dv * h + 0.5 * da * h * h) / h ** 3
+    c4 = (-15 * d + 7 * dv * h - da * h * h) / h ** 4
+    c5 = (6 * d - 3 * dv * h + 0.5 * da * h * h) / h ** 5
+    return np.array([x0, v0, 0.5 * a0, c3, c4, c5])
+
+
+def load_cam_poly5(path, n: int = 200) -> np.ndarray:
+    """Read a cam of points with lift, slope and curvature (angle_deg, lift_mm, vel_mm_per_deg,
+    acc_mm_per_deg2; TwinCAT / PLCopen XYVA points) and sample the periodic piecewise quintic
+    through them at n points a revolution (m).
+
+    Each segment matches position, first and second derivative at both its ends, so the profile
+    is C2 (continuous acceleration at the master's any constant speed: a = x'' w^2) wherever the
+    points are given; the revolution closes on the first point (a last row at 360 deg must repeat
+    it within 1e-9, else it is an error: the cam would jump in acceleration once a revolution)."""
+    from .csvrows import numeric_rows
+    path = Path(path)
+    n = int(n)
+    if n < 16:
+        raise InputError(f"{path}: target resolution n={n} must be >= 16 points per revolution")
+    with path.open(newline="", encoding="utf-8") as fh:
+        rows = list(numeric_rows(fh, path, POLY5_HEADER, strip_bom=True))
+    if len(rows) < 2:
+        raise InputError(f"{path}: a poly5 cam needs at least 2 points")
+    vals = np.array([r[1] for r in rows], float)
+    lines = [r[0] for r in rows]
+    if not np.all(np.isfinite(vals)):
+        bad = int(np.argmax(~np.all(np.isfinite(vals), axis=1)))
+        raise InputError(f"{path}: row {lines[bad]}: NaN or infinite value")
+    ang = vals[:, 0]
+    step = np.flatnonzero(np.diff(ang) <= 0)
+    if step.size:
+        raise InputError(f"{path}: row {lines[step[0] + 1]}: angles must ascend")
+    if abs(ang[0]) > ANGLE_TOL_DEG:
+        raise InputError(f"{path}: row {lines[0]}: first angle must be 0 deg, found {ang[0]:g}")
+    if ang[-1] > 360 + ANGLE_TOL_DEG:
+        raise InputError(f"{path}: row {lines[-1]}: angle {ang[-1]:g} deg is beyond one revolution")
+    if abs(ang[-1] - 360) <= ANGLE_TOL_DEG:
+        gap = np.abs(vals[-1, 1:] - vals[0, 1:])
+        scale = np.maximum(np.abs(vals[:, 1:]).max(axis=0), 1e-12)
+        if np.any(gap > C2_TOL * np.maximum(scale, 1.0)):
+            what = ("lift", "slope", "curvature")[int(np.argmax(gap / scale))]
+            raise InputError(f"{path}: row {lines[-1]}: not C2-periodic: {what} at 360 deg differs from 0 deg "
+                             f"(lift {vals[-1, 1]:g}/{vals[0, 1]:g} mm, slope {vals[-1, 2]:g}/{vals[0, 2]:g} mm/deg, "
+                             f"curvature {vals[-1, 3]:g}/{vals[0, 3]:g} mm/deg^2)")
+        vals = vals[:-1]
+    knots = np.append(vals[:, 0], 360.0)
+    pts = np.vstack([vals[:, 1:], vals[:1, 1:]])
+    theta = 360.0 * np.arange(n) / n
+    seg = np.searchsorted(knots, theta, side="right") - 1
+    out = np.empty(n)
+    for i in range(knots.size - 1):
+        h = knots[i + 1] - knots[i]
+        c = quintic(*pts[i], *pts[i + 1], h)
+        sel = seg == i
+        t = theta[sel] - knots[i]
+        out[sel] = np.polyval(c[::-1], t)
+    return out * 1e-3
+
+
 JUMP_RATIO = 1.2
 JUMP_FLOOR_MM = 0.02
 

@@ -188,8 +188,15 @@ class FwSelection(_Record):
     note: str = ""
 
 
+class FwMaster(_Record):
+    """The master speed range a build serves (generator.core.master) and its memory interpolator."""
+    rpm_min: float
+    rpm_max: float
+    interp: int = 4
+
+
 class FirmwareModel(_Record):
-    """The flat model the templates render (schema hydracam-fwmodel/2, generator.codegen.fwmodel)."""
+    """The flat model the templates render (schema hydracam-fwmodel/3, generator.codegen.fwmodel)."""
     schema: str
     suite_hash: str
     generator_version: str
@@ -198,6 +205,7 @@ class FirmwareModel(_Record):
     u_limit_m: float
     controllers: list[FwController]
     selection: FwSelection | None = None
+    master: FwMaster | None = None
 
 
 def check(doc, record_type, where: str):

@@ -157,7 +157,8 @@ STATUS_BITS = {"SATURATED": 1, "STOPPING": 2, "HOLDING": 4, "REBASING": 8, "RC_F
 FAULT_BITS = {"ENCODER_JUMP": 1, "TRACKING": 2, "NONFINITE": 4, "OVERRUN": 8,
               "ENCODER_STUCK": 16,      # encoder unchanged while the command is far from it
               "SOFT_LIMIT": 32,         # measured position or reference beyond the soft stroke limit
-              "SATURATION": 64}         # the DAC command saturated for too long
+              "SATURATION": 64,         # the DAC command saturated for too long
+              "MASTER_SPEED": 128}      # master outside the build's speed range while tracking
 STATE = {"TRACKING": 0, "STOPPING": 1, "HOLDING": 2}
 # Controller selection (telemetry record field `select`; firmware hc_select.c, README "Automatic
 # selection"): 0 = manual (the operator's set_controller), any other value = auto mode and why the

@@ -126,16 +126,34 @@ def design_plugins(p_num, p_den, k_num, k_den, wr_num, wr_den, dt: float, n_per_
     return PluginDesign(rc, q_name, 1.0 - level, ff, float(np.max(m_cl[np.isfinite(m_cl)])))
 
 
-def plugins_for_n(entry: dict, n_per_rev: int) -> dict:
+def plugins_for_n(entry: dict, n_per_rev) -> dict:
     """The one rule for a controller's plug-ins at N samples a revolution, used by `generate`,
-    the emulator and the reference controllers alike: the suite's stored design when it was made
-    for this N, else one designed now (design_plugins) from the entry's nominal ZOH plant, K_fb,
-    W_r and, when the entry has it, the range's M(w).  Returned in the suite's JSON form.
+    the emulator and the reference controllers alike: the suite's stored design, with its period
+    set to N; only an entry without stored plug-ins has them designed now (design_plugins, from
+    the nominal ZOH plant, K_fb, W_r and, when the entry has it, the range's M(w)).  Returned in
+    the suite's JSON form.  N may be fractional (a master speed whose revolution is not a whole
+    number of ticks: the memory interpolates, RepetitiveController).
 
-    Raises KeyError when the entry has neither plug-ins for N nor the records to design them."""
+    Why the stored design serves every N: M, Q and k_r of eq. (17) do not depend on N, and the
+    suite chose Q against each *measured* plant (robust_rc_level_measured, which needs the FRF
+    the suite does not keep).  Its small-gain level max_w |Q (1 - M T_i)| < 1 bounds the memory
+    loop 1 + Q (M T - 1) z^-N for every N at once (the delay has unit gain), so the condition
+    (18) checked at N = 200 holds at any master speed with N > lead (docs/camming.md).  A design
+    made afresh at another N without the measured plants falls back to the W_r disc bound and
+    picks a much milder Q (sharp-200Hz for F instead of sharp-450Hz): the cam's harmonics above
+    200 Hz were no longer learned, which made F five times worse at 500 r/min than at 600.
+
+    Raises KeyError when the entry has neither plug-ins nor the records to design them."""
     stored = entry.get("plugins")
-    if isinstance(stored, dict) and isinstance(stored.get("rc"), dict) and stored["rc"].get("n") == n_per_rev:
-        return stored
+    if isinstance(stored, dict) and isinstance(stored.get("rc"), dict):
+        if stored["rc"].get("n") == n_per_rev:
+            return stored
+        lead = int(stored["rc"]["m_lead"]) + (len(stored["rc"]["q_taps"]) - 1) // 2
+        if not n_per_rev > lead:
+            raise PluginDesignError(f"period N={n_per_rev:g} samples must exceed the repetitive "
+                                    f"plug-in's advance d + m + q = {lead} (master too fast)")
+        n_out = int(n_per_rev) if float(n_per_rev).is_integer() else float(n_per_rev)
+        return {**stored, "rc": {**stored["rc"], "n": n_out}}
     pz = entry["nominal_plant"]["discrete"]
     k = entry["kfb_z"]
     wr = entry["wr"]

@@ -13,6 +13,7 @@ The feedback is a cascade of second-order sections in transposed direct form II 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -97,52 +98,179 @@ class ReferenceController:
         return float(np.clip(u, -self.u_limit_m, self.u_limit_m))
 
 
+LAG_INTERP_POINTS = (2, 4)
+LAG_EXTRA_SLOTS = 3          # the interpolator reads one tick newer and two older than the lag
+
+
+def lag_weights(f: float, points: int = 4) -> list:
+    """(offset, weight) pairs reading a sample f ticks older than slot k - lag (0 <= f < 1):
+    s(t - f) = sum w s[t + offset].  points 2: linear; 4: cubic Lagrange on t+1, t, t-1, t-2 (its
+    |H(w)| <= 1 for a delay inside the central interval, so the small-gain level of condition (18)
+    is not raised by it).  f = 0 is the whole-tick memory itself: [(0, 1.0)]."""
+    if f == 0.0:
+        return [(0, 1.0)]
+    if points == 2:
+        return [(0, 1.0 - f), (-1, f)]
+    x = -f
+    return [(1, x * (x + 1) * (x + 2) / 6.0), (0, -(x - 1) * (x + 1) * (x + 2) / 2.0),
+            (-1, (x - 1) * x * (x + 2) / 2.0), (-2, -(x - 1) * x * (x + 1) / 6.0)]
+
+
+class MasterLag:
+    """The repetitive memory's period tick by tick: the time since the master was one revolution
+    back, from its encoder counts (the generated C's master-lag block, hc_ctrl.c, integer for
+    integer).  With dist(j) the counts moved over the last j ticks, L the first j with
+    dist(j) >= CPR: lag = L - (dist(L) - CPR) / (dist(L) - dist(L - 1)) (linear in between).
+    Until a revolution of history exists, lag = nominal; a new estimate within `deadband` of the
+    period in force leaves it unchanged (the count quantisation's jitter, amplified by 1/B^+,
+    made the loop diverge).  `valid` says the
+    history covered a revolution; `slow`, that it did not within lag_max ticks."""
+
+    def __init__(self, cpr: int, lag_min: float, lag_max: float, nominal: float, deadband: float = 0.01):
+        self.cpr = int(cpr)
+        self.deadband = float(deadband)
+        self.lag_min, self.lag_max, self.nominal = float(lag_min), float(lag_max), float(nominal)
+        self.hsize = int(math.ceil(lag_max)) + 2
+        self.reset()
+
+    def reset(self) -> None:
+        self._h = [0] * self.hsize
+        self._n = 0
+        self._k = 0
+        self._tot = 0
+        self._prev = None
+        self._L = 1
+        self._held = 0.0
+        self.lag = self.nominal
+        self.valid = False
+        self.slow = False
+
+    def _dist(self, j: int) -> int:
+        return (self._tot - self._h[(self._k - j) % self.hsize]) & 0xFFFFFFFF
+
+    def step(self, count: int) -> float:
+        d = 0 if self._prev is None else (int(count) - self._prev) % self.cpr
+        self._prev = int(count)
+        self._tot = (self._tot + d) & 0xFFFFFFFF
+        self._k += 1
+        self._h[self._k % self.hsize] = self._tot
+        self._n = min(self._n + 1, self.hsize)
+        L = min(max(self._L + 1, 1), self._n - 1) if self._n > 1 else 1
+        while L > 1 and self._dist(L - 1) >= self.cpr:
+            L -= 1
+        while L < self._n - 1 and self._dist(L) < self.cpr:
+            L += 1
+        self._L = L
+        self.slow = False
+        if self._n > 1 and self._dist(L) >= self.cpr:
+            a, b = self._dist(L), self._dist(L - 1)
+            lag = float(L) if a == self.cpr else (L - 1) + (self.cpr - b) / (a - b)
+            self.valid = True
+        else:
+            self.valid = False
+            self.slow = self._n == self.hsize
+            lag = self.nominal                 # (cpr / this tick's counts jitters by a count)
+        lag = min(max(lag, self.lag_min), self.lag_max)
+        if self._held > 0 and abs(lag - self._held) <= self.deadband:
+            lag = self._held                   # dead band: a quantisation jitter is not a speed change
+        self._held = self.lag = lag
+        return lag
+
+
 class RepetitiveController:
     """Per-sample K_rep = M Q z^-N / (1 - Q z^-N); mirrors the generated C.
 
     Causal form.  With s[k] = v[k] + e[k] kept in memory,
         v[k]    = sum_i q_i s[k - N - i]                 (i = -h..h)
-        u_rc[k] = sum_j g_j s[k - N - j]                 (g = M * Q, j = -L..J)
-    so v = Q z^-N (v + e) and u_rc = M v.  Every index is <= k - N + L < k, so nothing at time k
-    is needed: step(e[k]) first computes u_rc[k] and v[k] from memory, then stores s[k].
-    With a split design (B^+ != 1), g is M's FIR part times Q and u_rc then runs through 1/B^+ as
-    second-order sections (DF2T, generator.design.repetitive.realise: each a dipole of gain ~1, so
-    float32 does not cancel B^+'s near-DC zeros against the FIR's).
-    State: one circular buffer of N + J samples (J = non-negative tail of g and Q; s older than
-    k - N) and the sections' {d1, d2}, zero at reset (the controller starts with no learned
-    correction).
+        u_rc[k] = y[k - N],  y[j] = sections(sum_i g_i s[j + L - i])   (g = M's FIR part * Q, lead L)
+    so v = Q z^-N (v + e) and u_rc = M v.  Every index read is <= k - N + L < k: step(e[k]) first
+    reads u_rc[k] and v[k] from memory, then stores s[k] and the output stream's y[k - L] (the
+    FIR g on the newest samples, then, for a split design (B^+ != 1), 1/B^+ as second-order
+    sections: DF2T, generator.design.repetitive.realise, each a dipole of gain ~1, so float32 does
+    not cancel B^+'s near-DC zeros against the FIR's).
+    A split design's output stream is filtered in write time and only *read* at the period N (an
+    FIR design keeps none: u_rc[k] is its g taps read at the period): for a constant
+    whole-tick N this is the same arithmetic as running the sections on the read dots (u[k] =
+    y[k - N] term by term); for a period that follows the master (set_lag, fractional and
+    time-varying) the slow 1/B^+ (DC gain up to 2e6) never sees the read's interpolation or its
+    variation, which made the loop diverge when it ran after the read.
+    State: the memory s and the stream y, each a circular buffer of `size` samples, and the
+    sections' {d1, d2}, zero at reset.
     """
 
-    def __init__(self, des: RepetitiveDesign):
+    def __init__(self, des: RepetitiveDesign, n_max: float | None = None, interp: int = 4):
         self.des = des
         real = realise(des)
-        self._g = real.g_taps                          # taps on z^-(i - L), L = g_lead
+        g = real.g_taps                                # taps on z^-(i - L), L = g_lead
+        self._g = g
         self._g_lead = real.g_lead
         self._q = real.q_taps
         self._q_lead = real.q_lead
         self._sections = SosFilter(np.c_[real.sections[:, :3], np.ones(len(real.sections)),
                                          real.sections[:, 3:]]) if len(real.sections) else None
         self._tail = real.tail                         # oldest index needed: k - N - J
-        self.size = des.n + self._tail
+        if interp not in LAG_INTERP_POINTS:
+            raise ValueError(f"interp must be one of {LAG_INTERP_POINTS}, got {interp}")
+        self.interp = int(interp)
+        n_top = max(float(des.n), float(n_max or 0.0))
+        if float(des.n).is_integer() and n_top == des.n:
+            self.size = max(int(des.n) + self._tail, g.size)     # a whole-tick period: the paper's memory
+        else:
+            self.size = max(int(math.ceil(n_top)) + self._tail + LAG_EXTRA_SLOTS, g.size)
         self.reset()
 
     def reset(self) -> None:
         self._buf = np.zeros(self.size)
+        self._y = np.zeros(self.size)                  # y[j] at slot j % size
         self._k = 0                                    # sample counter (write position = k % size)
         if self._sections is not None:
             self._sections.reset()
+        self.set_lag(self.des.n)
+
+    def set_lag(self, lag: float) -> None:
+        """The memory's period for the next steps, in ticks (fractional: interpolated between the
+        stored samples by lag_weights); the firmware sets it every tick from the master's angle
+        (MasterLag: the time since the master was one revolution back)."""
+        li = int(math.floor(lag))
+        w = lag_weights(float(lag) - li, self.interp)
+        newest = max(o for o, _ in w)
+        oldest = min(o for o, _ in w)
+        if li < self._g_lead + newest + 1 or li + self._tail - oldest > self.size:
+            raise ValueError(f"lag {lag:g} ticks outside the memory's range (advance {self._g_lead}, "
+                             f"size {self.size})")
+        self._lag, self._lag_w = li, w
 
     def _taps_dot(self, taps, lead) -> float:
-        # s[k - N - j] for j = i - lead  ->  buffer index (k - N - i + lead) % size
-        idx = (self._k - self.des.n + lead - np.arange(taps.size)) % self.size
-        return float(taps @ self._buf[idx])
+        # s[k - N - j] for j = i - lead  ->  buffer index (k - N - i + lead) % size; a fractional
+        # N = lag + f is the weighted sum of the same dot at whole-tick offsets (lag_weights)
+        base = self._k - self._lag + lead - np.arange(taps.size)
+        if len(self._lag_w) == 1:
+            return float(taps @ self._buf[base % self.size])
+        acc = 0.0
+        for off, w in self._lag_w:
+            acc += w * float(taps @ self._buf[(base + off) % self.size])
+        return acc
+
+    def _read_y(self) -> float:
+        j = self._k - self._lag
+        if len(self._lag_w) == 1:
+            return float(self._y[j % self.size])
+        acc = 0.0
+        for off, w in self._lag_w:
+            acc += w * float(self._y[(j + off) % self.size])
+        return acc
 
     def step(self, e: float) -> float:
-        u = self._taps_dot(self._g, self._g_lead)
-        if self._sections is not None:                 # u_rc = (g * s) / B^+(z^-1), as sections
-            u = self._sections.step(u)
+        if self._sections is None:                     # an FIR design: the g taps at the period
+            u = self._taps_dot(self._g, self._g_lead)
+        else:
+            u = self._read_y()
         v = self._taps_dot(self._q, self._q_lead)
         self._buf[self._k % self.size] = v + float(e)
+        if self._sections is not None:                 # y[j] = sum_i g_i s[k - i], then 1/B^+ as sections
+            j = self._k - self._g_lead
+            y = float(self._g @ self._buf[(self._k - np.arange(self._g.size)) % self.size])
+            self._y[j % self.size] = self._sections.step(y)
         self._k += 1
         return u
 

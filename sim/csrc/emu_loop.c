@@ -51,10 +51,19 @@ static void tick(hc_emu_t *e)
 int64_t hc_emu_track(hc_emu_t *e, int64_t n, const double *r_next, double divergence_m,
                      double *r_m, double *y_m, double *v_m, int32_t *reason)
 {
+    return hc_emu_track_master(e, n, NULL, r_next, divergence_m, r_m, y_m, v_m, reason);
+}
+
+int64_t hc_emu_track_master(hc_emu_t *e, int64_t n, const uint32_t *master, const double *r_next,
+                            double divergence_m, double *r_m, double *y_m, double *v_m, int32_t *reason)
+{
     const hc_signals_t *s = hc_signals(&e->fw);
     int64_t k;
     *reason = HC_EMU_OK;
     for (k = 0; k < n; k++) {
+        if (master) {
+            e->st.master = master[k];
+        }
         tick(e);
         if (r_m) r_m[k] = (double)s->r_m;
         if (y_m) y_m[k] = (double)s->y_m;

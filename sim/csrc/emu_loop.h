@@ -52,6 +52,12 @@ void hc_emu_init(hc_emu_t *e, const hc_rig_params *p, uint64_t seed, uint32_t ma
 int64_t hc_emu_track(hc_emu_t *e, int64_t n, const double *r_next, double divergence_m,
                      double *r_m, double *y_m, double *v_m, int32_t *reason);
 
+/* hc_emu_track with the master's reading given tick by tick: master[k] is what the firmware reads
+ * at tick k (any master motion: generator.core.master.MasterProfile.counts); r_next[k] is the
+ * reference the divergence rule compares the encoder after tick k with. */
+int64_t hc_emu_track_master(hc_emu_t *e, int64_t n, const uint32_t *master, const double *r_next,
+                            double divergence_m, double *r_m, double *y_m, double *v_m, int32_t *reason);
+
 /* Cam tracking at the firmware's own cam scale, in chunks of `chunk` ticks: what a host loop of
  * hc_emu_track calls does, without a return to the host per chunk.  Before chunk c the cam scale
  * is read from hc_signals(), r_next[i] = scale * table[(k0 + c chunk + 1 + i) mod n_table]; the

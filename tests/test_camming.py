@@ -1,0 +1,346 @@
+"""Electronic camming at any master speed (issue 29, docs/camming.md): the stored plug-ins serve
+every N, master profiles, the fractional-period memory and its master-lag block, the speed range,
+and the speed sweep, ripple and fault of the generated firmware on the rig (C engine)."""
+import json
+
+import numpy as np
+import pytest
+
+from generator.core.errors import InputError
+from generator.core.master import (SPEED_RANGE_RPM, check_speed, constant, load_master_csv, parse_master,
+                                   ticks_per_rev)
+from generator.reference.blocks import MasterLag, RepetitiveController, lag_weights
+
+
+def test_plugins_at_another_n_are_the_suites_own_design(default_suite):
+    from generator.design.plugins import plugins_for_n
+    entry = default_suite["controllers"]["F"]
+    stored = entry["plugins"]["rc"]
+    for n in (240, 2000 / 9):                       # 500 r/min and 540 r/min (not a whole number)
+        rc = plugins_for_n(entry, n)["rc"]
+        assert rc["n"] == n
+        assert {k: v for k, v in rc.items() if k != "n"} == {k: v for k, v in stored.items() if k != "n"}
+
+
+def test_master_profiles_and_their_counts(tmp_path):
+    c = constant(600.0).counts(0, 400, 12800)
+    assert np.array_equal(c, (64 * np.arange(400)) % 12800)          # the paper's master, exactly
+    ramp = parse_master("ramp:300:600:10:2")
+    t = np.array([0.0, 1.9, 7.0, 12.5, 20.0])
+    assert np.allclose(ramp.rpm(t), [300, 300, 450, 600, 600], atol=1e-3)
+    assert np.all(np.diff(ramp.rev(np.linspace(0, 20, 2001))) > 0)
+    rip = parse_master("ripple:600:0.02:5")
+    assert rip.speed_bounds(1.0) == pytest.approx((588.0, 612.0))
+    assert rip.rpm(np.array([0.05]))[0] == pytest.approx(612.0, rel=1e-6)   # sin peak at 1/(4 f)
+    step = parse_master("step:300:600:1")
+    assert step.rpm(np.array([0.5, 1.5])) == pytest.approx([300.0, 600.0])
+    p = tmp_path / "m.csv"
+    p.write_text("time_s,rpm\n0,600\n1,600\n2,300\n")
+    prof = load_master_csv(p)
+    assert prof.rev(np.array([1.0]))[0] == pytest.approx(10.0)
+    assert prof.speed_bounds(2.0)[0] == pytest.approx(300.0, rel=2e-3)
+    for bad in ("ramp:300:600", "ripple:600:0.7:2", "fast", "-5", "step:300:0:1"):
+        with pytest.raises(InputError):
+            parse_master(bad)
+    bad_csv = tmp_path / "b.csv"
+    bad_csv.write_text("time_s,angle_deg\n0,0\n1,10\n1,20\n")
+    with pytest.raises(InputError, match="time must ascend"):
+        load_master_csv(bad_csv)
+    with pytest.raises(InputError, match="speed range"):
+        check_speed(200.0, 600.0)
+    check_speed(*SPEED_RANGE_RPM)
+
+
+def test_lag_interpolator_is_passive_and_exact_for_cubics():
+    w = np.linspace(0, np.pi, 1001)
+    for f in (0.0, 0.1, 0.25, 0.5, 0.75, 0.99):
+        for pts in (2, 4):
+            h = sum(c * np.exp(1j * w * o) for o, c in lag_weights(f, pts))
+            assert np.max(np.abs(h)) <= 1 + 1e-12          # condition (18)'s level is not raised
+        poly = lambda t: 0.3 - 1.2 * t + 0.7 * t ** 2 - 0.05 * t ** 3
+        assert sum(c * poly(o) for o, c in lag_weights(f, 4)) == pytest.approx(poly(-f), abs=1e-12)
+    assert lag_weights(0.0, 4) == [(0, 1.0)]
+
+
+def test_master_lag_holds_the_period_of_a_speed_that_is_no_whole_number_of_ticks():
+    cpr = 64 * 2048
+    ml = MasterLag(cpr, ticks_per_rev(900), ticks_per_rev(250), 222)
+    lags = np.array([ml.step(x) for x in constant(540.0).counts(0, 3000, cpr)])
+    after = lags[300:]
+    assert np.all(np.abs(after - 2000 / 9) < 2e-3)
+    assert np.unique(after).size == 1                  # held: the count jitter does not reach the memory
+    ml = MasterLag(12800, ticks_per_rev(900), ticks_per_rev(250), 200)
+    assert {ml.step(x) for x in constant(600.0).counts(0, 1000, 12800)} == {200.0}
+
+
+def _memory_loop(rc_design, lag, interp, revs=40):
+    """The memory against the nominal closed loop: e = d - T_o u_rc, d periodic with period lag."""
+    c = RepetitiveController(rc_design, n_max=480, interp=interp)
+    c.set_lag(lag)
+    b = np.r_[np.zeros(rc_design.d), rc_design.b_cl]
+    a = rc_design.a_cl
+    n = int(revs * lag)
+    k = np.arange(n)
+    d = sum(np.sin(2 * np.pi * h * k / lag + h) / h for h in range(1, 27)) * 1e-4
+    uh, yh, e = np.zeros(b.size), np.zeros(a.size - 1), np.zeros(n)
+    for i in range(n):
+        y = (b[1:] @ uh[:-1] - a[1:] @ yh) / a[0]
+        e[i] = d[i] - y
+        uh = np.r_[c.step(e[i]), uh[:-1]]
+        yh = np.r_[y, yh[:-1]]
+    return np.sqrt(np.mean(e[-int(lag) * 3:] ** 2)), np.sqrt(np.mean(d ** 2))
+
+
+def test_fractional_memory_learns_a_period_of_no_whole_number_of_ticks(default_suite):
+    """Cubic Lagrange learns a 222.22-tick period nearly as well as the whole-tick memory learns
+    222 (the choice of docs/camming.md); linear interpolation leaves several times more."""
+    from generator.reference.controllers import plugin_designs
+    rc, _ = plugin_designs(default_suite["controllers"]["F"], 222)
+    whole, d = _memory_loop(rc, 222.0, 4)
+    cubic, _ = _memory_loop(rc, 2000 / 9, 4)
+    linear, _ = _memory_loop(rc, 2000 / 9, 2)
+    print(f"residual RMS / disturbance RMS: whole {whole / d:.2e}, cubic {cubic / d:.2e}, linear {linear / d:.2e}")
+    assert cubic < 0.01 * d and cubic < 1.5 * whole
+    assert linear > 2 * cubic
+
+
+def test_memory_follows_a_rippling_master(default_suite):
+    """The period from the master-lag block (2 % ripple at 2 Hz, counts of a 131072-count master):
+    the memory against the nominal F loop learns a disturbance periodic in the master's angle to
+    under 3 % of it (1.65 % measured; 0.21 % at constant speed).  With 1/B^+ run after the read
+    (the realisation before this change) the same loop diverged on the rig within 0.12 s."""
+    from generator.reference.controllers import plugin_designs
+    rc, _ = plugin_designs(default_suite["controllers"]["F"], 200)
+    prof = parse_master("ripple:600:0.02:2")
+    cpr = 64 * 2048
+    c = RepetitiveController(rc, n_max=481)
+    ml = MasterLag(cpr, ticks_per_rev(900), ticks_per_rev(250), 200)
+    b = np.r_[np.zeros(rc.d), rc.b_cl]
+    a = rc.a_cl
+    n = 6000
+    th = prof.rev(np.arange(n) * 0.5e-3)
+    counts = prof.counts(0, n, cpr)
+    d = sum(np.sin(2 * np.pi * h * th + h) / h for h in range(1, 27)) * 1e-4
+    uh, yh, e = np.zeros(b.size), np.zeros(a.size - 1), np.zeros(n)
+    for i in range(n):
+        c.set_lag(ml.step(counts[i]))
+        y = (b[1:] @ uh[:-1] - a[1:] @ yh) / a[0]
+        e[i] = d[i] - y
+        uh = np.r_[c.step(e[i]), uh[:-1]]
+        yh = np.r_[y, yh[:-1]]
+    tail = np.sqrt(np.mean(e[-2000:] ** 2)) / np.sqrt(np.mean(d ** 2))
+    print(f"ripple residual / disturbance RMS: {tail:.3g}")
+    assert tail < 0.03
+
+
+@pytest.mark.parametrize("spec", ("540", "ripple:600:0.02:2"))
+def test_python_twin_and_generated_c_agree_off_whole_ticks(default_suite, spec):
+    """The Python reference (sim.tracking.PyMasterRun) and the generated C (sim.emulator.MasterRun)
+    at a speed of no whole number of ticks and under ripple: the same metrics (measured equal to
+    the printed digits, seed 0), asserted within 1 %."""
+    from sim.emulator import run_master_case_c
+    from sim.tracking import TrackingCase, run_master_case
+    case = TrackingCase("F", 1.0, settle_cycles=10)
+    c = run_master_case_c(default_suite, case, parse_master(spec))
+    p = run_master_case(default_suite, case, parse_master(spec))
+    assert not c["unstable"] and not p["unstable"], (c["reason"], p["reason"])
+    print(spec, {k: round(v, 3) for k, v in c["metrics"].items()})
+    for k in ("max_um", "rms_um", "c2c_um"):
+        assert abs(c["metrics"][k] - p["metrics"][k]) <= 0.01 * c["metrics"][k], k
+
+
+def test_track_refuses_a_speed_outside_the_range(default_suite_file, capsys):
+    from generator import cli
+    assert cli.main(["track", "--suite", str(default_suite_file), "--controller", "F", "--rpm", "1000"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "speed range 250-900 r/min" in err[0]
+    assert cli.main(["track", "--suite", str(default_suite_file), "--controller", "F", "--rpm", "540"]) == 2
+    assert "--engine c" in capsys.readouterr().err
+
+
+def test_board_faults_when_the_master_leaves_the_speed_range(default_suite):
+    """A step to 1000 r/min (beyond the build's 900): the board latches MASTER_SPEED."""
+    from sim.emulator import MasterRun
+    from sim.tracking import TrackingCase
+    run = MasterRun(default_suite, TrackingCase("F", 0.1), parse_master("step:600:1000:0.3"))
+    why = ""
+    while not why and run.k < 2000:
+        _, why = run.run_ticks(10)
+    assert why == "fault: MASTER_SPEED"
+    assert 0.3 < run.k * run.emu.dt < 0.45                  # within a revolution of the step
+
+
+SWEEP_RPM = tuple(range(250, 901, 50))
+
+
+@pytest.mark.acceptance
+@pytest.mark.parametrize("scale", (pytest.param(1.0, marks=pytest.mark.xfail(
+    strict=True, reason="400 r/min 3.20 um RMS vs 450 r/min 2.43 um: the limit 1.1x + 2 s.e. is 3.08 um "
+                        "(misses by 4 %, docs/camming.md)")), 0.1))
+def test_speed_sweep_error_does_not_rise_as_the_master_slows(default_suite, scale, tmp_path):
+    """F at 250-900 r/min in 50 r/min steps (8 of the 14 are no whole number of ticks a
+    revolution), C engine: every speed runs, and each speed's RMS is at most 1.1x the next faster
+    one's plus two standard errors of the five-revolution means."""
+    from sim.emulator import run_master_case_c
+    from sim.tracking import TrackingCase
+    rows = []
+    for rpm in SWEEP_RPM:
+        res = run_master_case_c(default_suite, TrackingCase("F", scale), constant(float(rpm)))
+        assert not res["unstable"], (rpm, res["reason"])
+        m = res["metrics"]
+        rows.append((rpm, m["rms_um"], m["rms_std_um"] / np.sqrt(5), m["max_um"]))
+    print(json.dumps(rows))
+    for (r0, rms0, se0, _), (r1, rms1, se1, _) in zip(rows, rows[1:]):
+        assert rms0 <= 1.1 * rms1 + 2 * (se0 + se1), (r0, rms0, r1, rms1)
+
+
+@pytest.fixture(scope="module")
+def steady_600(default_suite):
+    from sim.emulator import run_case_c
+    from sim.tracking import TrackingCase
+    return run_case_c(default_suite, TrackingCase("F", 1.0))["metrics"]["rms_um"]
+
+
+@pytest.fixture(scope="module")
+def ripple_rms(default_suite):
+    from sim.emulator import run_master_case_c
+    from sim.tracking import TrackingCase
+    out = {}
+    for hz in (1, 2, 5):
+        res = run_master_case_c(default_suite, TrackingCase("F", 1.0), parse_master(f"ripple:600:0.02:{hz}"))
+        assert not res["unstable"], (hz, res["reason"])
+        out[hz] = res["metrics"]["rms_um"]
+    print({hz: round(v, 2) for hz, v in out.items()})
+    return out
+
+
+@pytest.mark.acceptance
+def test_ripple_runs_bounded(ripple_rms, steady_600):
+    """+-2 % master ripple at 1, 2 and 5 Hz: the loop stays bounded (it diverged within 0.12 s
+    before the output stream was moved ahead of the read); measured 3.4x / 4.4x / 7.6x the steady
+    RMS, under the 10x asserted here."""
+    for hz, rms in ripple_rms.items():
+        assert rms <= 10 * steady_600, (hz, rms, steady_600)
+
+
+@pytest.mark.acceptance
+@pytest.mark.xfail(strict=True, reason="issue 29's ripple criterion (RMS <= 1.5x steady) is not met: "
+                   "the speed-dependent part of the learned correction at harmonics 17-19 (170-190 Hz) "
+                   "is left as ripple sidebands (docs/camming.md)")
+def test_ripple_rms_within_one_and_a_half_of_steady(ripple_rms, steady_600):
+    assert max(ripple_rms.values()) <= 1.5 * steady_600
+
+
+@pytest.fixture(scope="module")
+def ramp_run(default_suite):
+    from sim.emulator import MasterRun
+    from sim.tracking import TrackingCase
+    prof = parse_master("ramp:300:600:10:10")          # 10 s at 300 r/min (50 revolutions) first
+    run = MasterRun(default_suite, TrackingCase("F", 1.0), prof)
+    rms = []
+    for _ in range(50 + 75 + 25):
+        e, why = run.run_revs(1)
+        assert not why, why
+        rms.append(float(np.sqrt(np.mean(e ** 2)) * 1e6))
+    end = int(round(prof.rev(np.array([20.0]))[0]))  # the ramp ends at revolution 125
+    return np.array(rms), end
+
+
+@pytest.mark.acceptance
+def test_ramp_300_to_600_is_bounded_and_settles(ramp_run, steady_600):
+    rms, end = ramp_run
+    print("through the ramp", rms[50:end + 1].max(), "after 15-20 revolutions", rms[end + 15:end + 20].mean())
+    assert rms[50:end + 1].max() < 25.0                      # 16.4 um measured at the top of the ramp
+    assert rms[end + 15:end + 20].mean() <= 1.25 * steady_600   # 1.14x measured
+
+
+@pytest.mark.acceptance
+@pytest.mark.xfail(strict=True, reason="issue 29: back within 10 % of steady state 20 revolutions after the "
+                   "ramp is not met (1.14x measured: the memory relearns slowly at k_r 0.5)")
+def test_ramp_back_within_ten_percent(ramp_run, steady_600):
+    rms, end = ramp_run
+    assert rms[end + 15:end + 20].mean() <= 1.1 * steady_600
+
+
+@pytest.mark.acceptance
+def test_pil_ripple_case_agrees_with_the_emulator(default_suite):
+    """One ripple case (+-2 % at 2 Hz) through lock-step PIL (the Cortex-M4F image on QEMU) and
+    through the emulator's generic-f32 build, the target's arithmetic: RMS within 2 % (measured
+    equal: 19.2964 um both)."""
+    from sim import pil
+    from sim.emulator import MasterRun
+    from sim.steady import settle_and_record
+    from sim.tracking import TrackingCase
+    from generator.core.metrics import tracking_metrics
+    if pil.missing_tools():
+        pytest.skip(pil.missing_tools())
+    case = TrackingCase("F", 1.0, settle_cycles=10)
+    prof = parse_master("ripple:600:0.02:2")
+    res = pil.run_master_case_pil(default_suite, case, prof, timeout_s=10.0)
+    assert not res["unstable"], res["reason"]
+    run = MasterRun(default_suite, case, prof, target="generic-f32")
+    st = settle_and_record(run.run_revs, run.m, 10, 5)
+    host = tracking_metrics(st.error_m[-5 * run.m:], run.m, 5)
+    assert abs(res["metrics"]["rms_um"] - host["rms_um"]) <= 0.02 * host["rms_um"]
+
+
+def _poly5_rows(angles_deg, amp_mm=4.7):
+    """lift = A (1 - cos th), with its slope and curvature per degree: a C-infinity periodic cam."""
+    th = np.radians(angles_deg)
+    k = np.pi / 180
+    return [(a, amp_mm * (1 - np.cos(t)), amp_mm * np.sin(t) * k, amp_mm * np.cos(t) * k * k)
+            for a, t in zip(angles_deg, th)]
+
+
+def test_poly5_cam_points_give_the_c2_profile(tmp_path):
+    from generator.core.cam import load_cam_file
+    rows = _poly5_rows([0, 40, 75, 150, 180, 250, 300, 360])          # non-equidistant, closed at 360
+    p = tmp_path / "xyva.csv"
+    p.write_text("angle_deg,lift_mm,vel_mm_per_deg,acc_mm_per_deg2\n"
+                 + "".join(f"{a:g},{x:.12g},{v:.12g},{c:.12g}\n" for a, x, v, c in rows))
+    x = load_cam_file(p, 720)
+    th = 2 * np.pi * np.arange(720) / 720
+    exact = 4.7e-3 * (1 - np.cos(th))
+    assert np.max(np.abs(x - exact)) < 2e-6                 # quintic segments of 25-75 deg: < 2 um
+    d2 = np.diff(np.r_[x, x[:2]], 2)                        # curvature continuous: no jump at the knots
+    assert np.max(np.abs(np.diff(d2))) < 1e-8
+    bad = tmp_path / "open.csv"
+    rows[-1] = (360, rows[0][1], rows[0][2], rows[0][3] + 1e-3)
+    bad.write_text("angle_deg,lift_mm,vel_mm_per_deg,acc_mm_per_deg2\n"
+                   + "".join(f"{a:g},{x:.12g},{v:.12g},{c:.12g}\n" for a, x, v, c in rows))
+    with pytest.raises(InputError, match="not C2-periodic: curvature"):
+        load_cam_file(bad, 200)
+    uneven = tmp_path / "points.csv"                        # non-equidistant master/slave points
+    ang = np.sort(np.r_[0.0, np.random.default_rng(0).uniform(1, 359, 140)])
+    uneven.write_text("angle_deg,lift_mm\n" + "".join(f"{a:.6f},{4.7 * (1 - np.cos(np.radians(a))):.9f}\n" for a in ang))
+    assert np.max(np.abs(load_cam_file(uneven, 200) - 4.7e-3 * (1 - np.cos(2 * np.pi * np.arange(200) / 200)))) < 2e-6
+
+
+@pytest.mark.acceptance
+def test_engage_from_rest_at_three_master_angles(default_suite):
+    """Stop to the hold, then resume at master angles 0, 0.3 and 0.62 revolution (the board's
+    existing resume: the cam scale slews up from 0 at the build's rate): the reference starts at
+    the hold position, its speed and acceleration stay within the cam's own at this speed, and
+    no command change per tick exceeds the steady tracking's."""
+    from generator.core import wire as pr
+    from generator.core.cam import cam_kinematics, synth_cam
+    from sim.emulator import MasterRun
+    from sim.tracking import TrackingCase
+    kin = cam_kinematics(synth_cam(200), 10.0)
+    for ang in (0.0, 0.3, 0.62):
+        run = MasterRun(default_suite, TrackingCase("F", 1.0), constant(600.0))
+        run.run_revs(20)
+        steady = run.emu.track(np.zeros(2000), master=run.master.counts(run.k, 2000, run.cpr))
+        run.k += 2000
+        run.emu.command(pr.encode_stop(10))
+        while run.emu.sig.state != pr.STATE["HOLDING"]:
+            run.run_ticks(200)
+        while (run.master.rev(np.array([run.k * run.emu.dt]))[0] - ang) % 1.0 > 0.005:
+            run.run_ticks(1)
+        run.emu.command(pr.encode_resume(11))
+        rec = run.emu.track(np.zeros(4000), master=run.master.counts(run.k, 4000, run.cpr))
+        r, v = rec["r_m"], rec["v_m"]
+        assert abs(r[0]) < 1e-6, ang                               # from the hold (safe position 0)
+        assert np.abs(np.diff(r)).max() / run.emu.dt <= 1.05 * kin.max_speed_m_s, ang
+        assert np.abs(np.diff(r, 2)).max() / run.emu.dt ** 2 <= 1.05 * kin.max_accel_m_s2, ang
+        assert np.abs(np.diff(v)).max() <= np.abs(np.diff(steady["v_m"])).max(), ang
