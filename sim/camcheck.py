@@ -87,3 +87,40 @@ def cam_warnings(cam_profile_m, rpm: float, scale: float, params, what: str = "c
         base = synth_cam(200) if cam_profile_m is None else np.asarray(cam_profile_m, float)
         samples = fourier_resample(base, 2048) * scale
     return cam_demand(samples, rpm, params or load_rig()).warnings(f"{what} at {rpm:g} r/min, scale {scale:g}")
+
+
+def _dense_samples(cam_profile_m, scale: float) -> np.ndarray:
+    from generator.core.cam import fourier_resample, synth_cam
+    base = synth_cam(200) if cam_profile_m is None else np.asarray(cam_profile_m, float)
+    return fourier_resample(base, 2048) * scale
+
+
+def capacity_rpm(cam_profile_m, scale: float, params, hi_rpm: float = 1.0e4) -> float:
+    """The highest master speed (r/min) at which the rig delivers the cam (None: the built-in lobe)
+    at this scale: force and flow shares at most 1.  Both grow with speed (acceleration with its
+    square, velocity with it), so the speed is found by bisection to 0.1 r/min; hi_rpm if the rig
+    carries the cam even there."""
+    from .rigparams import load_rig
+    params = params or load_rig()
+    samples = _dense_samples(cam_profile_m, scale)
+
+    def fits(rpm: float) -> bool:
+        d = cam_demand(samples, rpm, params)
+        return d.force_share <= 1.0 and d.flow_share <= 1.0
+    lo, hi = 0.0, float(hi_rpm)
+    if fits(hi):
+        return hi
+    while hi - lo > 0.1:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+    return lo
+
+
+def top_speed_warnings(cam_profile_m, scale: float, params, rpm_max: float, what: str = "cam") -> list[str]:
+    """A warning when the rig cannot deliver the cam at the top of the declared speed range (the
+    existing force and flow check, at that speed): a build serves the whole range."""
+    cap = capacity_rpm(cam_profile_m, scale, params)
+    if cap >= rpm_max:
+        return []
+    return [f"warning: {what} at scale {scale:g} exceeds the rig's force or flow above {cap:.0f} r/min, "
+            f"below the declared top speed {rpm_max:g} r/min"]

@@ -441,9 +441,9 @@ def master_library(suite: dict, cam_profile_m, master, rig_params, scale: float 
     number of ticks (one table point a tick, as the paper's runs), else the dense table."""
     from generator.core.master import ticks_per_rev
     n_nom = ticks_per_rev(master.rpm0)
-    if master.is_constant and abs(n_nom - round(n_nom)) < 1e-9 and interp is None and target == "host":
+    if master.is_constant and abs(n_nom - round(n_nom)) < 1e-9 and interp is None:
         lib, model = case_library(suite, cam_profile_m, master.rpm0, rig_params, scale, names=names,
-                                  supervision=supervision)
+                                  supervision=supervision, target=target)
         return lib, model, np.asarray(model["cam"]["table_m"])
     model, cfg, table = master_model(suite, cam_profile_m, master, rig_params, scale, names, supervision, interp)
     return build_library(model, cfg, target=target), model, table
@@ -535,11 +535,12 @@ class MasterRun:
 
 
 def run_master_case_c(suite: dict, case, master, rig_params=None, cam_profile_m=None,
-                      supervision: str = "reference", interp: int | None = None) -> dict:
+                      supervision: str = "reference", interp: int | None = None, target: str = "host") -> dict:
     """run_case_c with the master following `master` (generator.core.master.MasterProfile): until
     steady state (sim.steady, on revolutions of the master), then the paper's five revolutions
     (or case.long_cycles), the metrics on the error at m = round(N) angle points a revolution.
-    A constant speed with a whole number of ticks a revolution is run_case_c itself."""
+    A constant speed with a whole number of ticks a revolution is run_case_c itself.  target:
+    "host" (double) or "generic-f32", the float32 build the Cortex-M4F runs (engine c-f32)."""
     from generator.core.master import ticks_per_rev
     from generator.core.metrics import PAPER_CYCLES, tracking_metrics
 
@@ -547,9 +548,10 @@ def run_master_case_c(suite: dict, case, master, rig_params=None, cam_profile_m=
     n_nom = ticks_per_rev(master.rpm0)
     if master.is_constant and abs(n_nom - round(n_nom)) < 1e-9 and interp is None:
         from dataclasses import replace
-        return run_case_c(suite, replace(case, rpm=master.rpm0), rig_params, cam_profile_m, supervision)
+        return run_case_c(suite, replace(case, rpm=master.rpm0), rig_params, cam_profile_m, supervision,
+                          target=target)
     t0 = time.perf_counter()
-    run = MasterRun(suite, case, master, rig_params, cam_profile_m, supervision, interp)
+    run = MasterRun(suite, case, master, rig_params, cam_profile_m, supervision, interp, target=target)
     n_rec = max(PAPER_CYCLES, int(getattr(case, "long_cycles", 0)))
     st = settle_and_record(run.run_revs, run.m, case.settle_cycles, n_rec)
     out = {"engine": "c", "sim_s": run.k * run.emu.dt, "wall_s": time.perf_counter() - t0,

@@ -171,34 +171,67 @@ def test_board_faults_when_the_master_leaves_the_speed_range(default_suite):
 
 
 SWEEP_RPM = tuple(range(250, 901, 50))
+LONG = 50                                   # the criteria's 50-cycle means and standard errors
+F32 = "generic-f32"                         # the build that ships (engine c-f32)
+
+
+def _sweep_rows(suite, scale, rig=None):
+    """(rpm, 50-revolution mean RMS, its standard error) at each speed the rig can deliver the
+    cam at (sim.camcheck.capacity_rpm); above it, the run must still complete (a 'failed'
+    verdict, error far beyond eq. 21, is the rig's force limit, not the loop's)."""
+    from sim.camcheck import capacity_rpm
+    from sim.emulator import run_master_case_c
+    from sim.rigparams import load_rig
+    from sim.tracking import TrackingCase
+    rig = rig or load_rig()
+    cap = capacity_rpm(None, scale, rig)
+    rows = []
+    for rpm in SWEEP_RPM:
+        res = run_master_case_c(suite, TrackingCase("F", scale, long_cycles=LONG), constant(float(rpm)),
+                                rig_params=rig, target=F32)
+        assert res["metrics"], (rpm, res["reason"])                     # it ran (700 r/min included)
+        assert not res["unstable"] or (res.get("failed") and rpm > cap), (rpm, cap, res["reason"])
+        if rpm <= cap:
+            rows.append((rpm, res["long"]["rms_um_mean"], res["long"]["rms_um_se"]))
+    print(json.dumps(rows))
+    return rows
+
+
+def _rises_as_it_slows(rows) -> list:
+    return [(r0, round(m0, 3), r1, round(m1, 3)) for (r0, m0, s0), (r1, m1, s1) in zip(rows, rows[1:])
+            if m0 > 1.1 * m1 + 2 * np.hypot(s0, s1)]
 
 
 @pytest.mark.acceptance
 @pytest.mark.parametrize("scale", (pytest.param(1.0, marks=pytest.mark.xfail(
-    strict=True, reason="400 r/min 3.20 um RMS vs 450 r/min 2.43 um: the limit 1.1x + 2 s.e. is 3.08 um "
-                        "(misses by 4 %, docs/camming.md)")), 0.1))
-def test_speed_sweep_error_does_not_rise_as_the_master_slows(default_suite, scale, tmp_path):
+    strict=True, reason="400 r/min 3.21 um vs 450 r/min 2.75 um (limit 3.16): the pump's 225 Hz ripple is "
+                        "harmonic 30 of 450 r/min, which the memory learns, and falls between harmonics at "
+                        "400 (33.75), where it stays (docs/camming.md)")), 0.1))
+def test_speed_sweep_error_does_not_rise_as_the_master_slows(default_suite, scale):
     """F at 250-900 r/min in 50 r/min steps (8 of the 14 are no whole number of ticks a
-    revolution), C engine: every speed runs, and each speed's RMS is at most 1.1x the next faster
-    one's plus two standard errors of the five-revolution means."""
-    from sim.emulator import run_master_case_c
-    from sim.tracking import TrackingCase
-    rows = []
-    for rpm in SWEEP_RPM:
-        res = run_master_case_c(default_suite, TrackingCase("F", scale), constant(float(rpm)))
-        assert not res["unstable"], (rpm, res["reason"])
-        m = res["metrics"]
-        rows.append((rpm, m["rms_um"], m["rms_std_um"] / np.sqrt(5), m["max_um"]))
-    print(json.dumps(rows))
-    for (r0, rms0, se0, _), (r1, rms1, se1, _) in zip(rows, rows[1:]):
-        assert rms0 <= 1.1 * rms1 + 2 * (se0 + se1), (r0, rms0, r1, rms1)
+    revolution), float32 build: every speed runs, and within the rig's capacity each speed's
+    50-revolution mean RMS is at most 1.1x the next faster one's, within two standard errors."""
+    assert not _rises_as_it_slows(_sweep_rows(default_suite, scale))
+
+
+def test_rig_capacity_at_the_declared_top_speed():
+    """The existing force/flow check at speed: the default rig carries the full-scale lobe to
+    646 r/min (the sweep's error rises from 650 r/min on), half scale past the 900 r/min top."""
+    from sim.camcheck import capacity_rpm, top_speed_warnings
+    from sim.rigparams import load_rig
+    rig = load_rig()
+    assert 600 < capacity_rpm(None, 1.0, rig) < 700
+    assert capacity_rpm(None, 0.5, rig) > SPEED_RANGE_RPM[1]
+    (line,) = top_speed_warnings(None, 1.0, rig, SPEED_RANGE_RPM[1])
+    assert line.startswith("warning:") and "900 r/min" in line
+    assert top_speed_warnings(None, 0.5, rig, SPEED_RANGE_RPM[1]) == []
 
 
 @pytest.fixture(scope="module")
 def steady_600(default_suite):
     from sim.emulator import run_case_c
     from sim.tracking import TrackingCase
-    return run_case_c(default_suite, TrackingCase("F", 1.0))["metrics"]["rms_um"]
+    return run_case_c(default_suite, TrackingCase("F", 1.0, long_cycles=LONG), target=F32)["long"]["rms_um_mean"]
 
 
 @pytest.fixture(scope="module")
@@ -207,18 +240,19 @@ def ripple_rms(default_suite):
     from sim.tracking import TrackingCase
     out = {}
     for hz in (1, 2, 5):
-        res = run_master_case_c(default_suite, TrackingCase("F", 1.0), parse_master(f"ripple:600:0.02:{hz}"))
+        res = run_master_case_c(default_suite, TrackingCase("F", 1.0, long_cycles=LONG),
+                                parse_master(f"ripple:600:0.02:{hz}"), target=F32)
         assert not res["unstable"], (hz, res["reason"])
-        out[hz] = res["metrics"]["rms_um"]
+        out[hz] = res["long"]["rms_um_mean"]
     print({hz: round(v, 2) for hz, v in out.items()})
     return out
 
 
 @pytest.mark.acceptance
 def test_ripple_runs_bounded(ripple_rms, steady_600):
-    """+-2 % master ripple at 1, 2 and 5 Hz: the loop stays bounded (it diverged within 0.12 s
-    before the output stream was moved ahead of the read); measured 3.4x / 4.4x / 7.6x the steady
-    RMS, under the 10x asserted here."""
+    """+-2 % master ripple at 1, 2 and 5 Hz, float32 build: the loop stays bounded (it diverged
+    within 0.12 s when 1/B^+ ran after the read); 3.3x / 4.1x / 7.4x the steady RMS measured,
+    under the 10x asserted here."""
     for hz, rms in ripple_rms.items():
         assert rms <= 10 * steady_600, (hz, rms, steady_600)
 
@@ -236,7 +270,7 @@ def ramp_run(default_suite):
     from sim.emulator import MasterRun
     from sim.tracking import TrackingCase
     prof = parse_master("ramp:300:600:10:10")          # 10 s at 300 r/min (50 revolutions) first
-    run = MasterRun(default_suite, TrackingCase("F", 1.0), prof)
+    run = MasterRun(default_suite, TrackingCase("F", 1.0), prof, target=F32)
     rms = []
     for _ in range(50 + 75 + 25):
         e, why = run.run_revs(1)
@@ -251,13 +285,14 @@ def test_ramp_300_to_600_is_bounded_and_settles(ramp_run, steady_600):
     rms, end = ramp_run
     print("through the ramp", rms[50:end + 1].max(), "after 15-20 revolutions", rms[end + 15:end + 20].mean())
     assert rms[50:end + 1].max() < 25.0                      # 16.4 um measured at the top of the ramp
-    assert rms[end + 15:end + 20].mean() <= 1.25 * steady_600   # 1.14x measured
+    assert rms[end + 15:end + 20].mean() <= 1.25 * steady_600   # 1.07x measured
 
 
 @pytest.mark.acceptance
-@pytest.mark.xfail(strict=True, reason="issue 29: back within 10 % of steady state 20 revolutions after the "
-                   "ramp is not met (1.14x measured: the memory relearns slowly at k_r 0.5)")
 def test_ramp_back_within_ten_percent(ramp_run, steady_600):
+    """Issue 29: back within 10 % of steady state (its 50-revolution mean) within 20 revolutions
+    after the ramp; 1.07x measured on the float32 build (docs/camming.md: a five-revolution
+    block scatters by about 6 %)."""
     rms, end = ramp_run
     assert rms[end + 15:end + 20].mean() <= 1.1 * steady_600
 
@@ -266,7 +301,7 @@ def test_ramp_back_within_ten_percent(ramp_run, steady_600):
 def test_pil_ripple_case_agrees_with_the_emulator(default_suite):
     """One ripple case (+-2 % at 2 Hz) through lock-step PIL (the Cortex-M4F image on QEMU) and
     through the emulator's generic-f32 build, the target's arithmetic: RMS within 2 % (measured
-    equal: 19.2964 um both)."""
+    equal, docs/camming.md)."""
     from sim import pil
     from sim.emulator import MasterRun
     from sim.steady import settle_and_record
@@ -281,6 +316,7 @@ def test_pil_ripple_case_agrees_with_the_emulator(default_suite):
     run = MasterRun(default_suite, case, prof, target="generic-f32")
     st = settle_and_record(run.run_revs, run.m, 10, 5)
     host = tracking_metrics(st.error_m[-5 * run.m:], run.m, 5)
+    print(f"ripple 2 Hz, RMS: PIL {res['metrics']['rms_um']:.4f} um, generic-f32 emulator {host['rms_um']:.4f} um")
     assert abs(res["metrics"]["rms_um"] - host["rms_um"]) <= 0.02 * host["rms_um"]
 
 

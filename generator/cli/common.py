@@ -90,12 +90,16 @@ def unstable_label(reason: str) -> str:
     return label(reason)
 
 
-def warn_cam(cam, rpm: float, scale: float, params) -> None:
-    """Warn on stderr when the cam asks more force or flow than the rig has (sim.camcheck)."""
+def warn_cam(cam, rpm: float, scale: float, params, rpm_max: float | None = None) -> None:
+    """Warn on stderr when the cam asks more force or flow than the rig has (sim.camcheck), at
+    rpm and, given the build's top speed rpm_max, at that speed too."""
     import sys
 
-    from sim.camcheck import cam_warnings
-    for line in cam_warnings(cam, rpm, scale, params):
+    from sim.camcheck import cam_warnings, top_speed_warnings
+    lines = cam_warnings(cam, rpm, scale, params)
+    if rpm_max is not None and rpm_max > rpm:
+        lines += top_speed_warnings(cam, scale, params, rpm_max)
+    for line in lines:
         print(line, file=sys.stderr)
 
 

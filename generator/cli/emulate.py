@@ -57,7 +57,9 @@ def _batch(args, suite, params, cam) -> int:
 
     case = tracking_case(args, suite, "--batch needs --controller")
     master = master_profile(args, suite)
-    warn_cam(cam, master.speed_bounds(master.t0_s + master.duration_s + 1.0)[1], case.scale, params)
+    from generator.codegen.fwmodel import speed_range
+    warn_cam(cam, master.speed_bounds(master.t0_s + master.duration_s + 1.0)[1], case.scale, params,
+             rpm_max=speed_range(suite)[1])
     if whole_ticks(master):
         res = run_case_c(suite, case, params, cam)
     else:                                   # a master profile, or a revolution of no whole number of ticks
