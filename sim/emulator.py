@@ -412,9 +412,10 @@ def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None,
 # --- any master motion ---------------------------------------------------------------------------
 DENSE_TABLE_N = 2048
 """Cam table points when the master does not turn one table point a tick (a speed whose revolution
-is not a whole number of ticks, or a speed that changes): the firmware interpolates the table
-linearly, and 2048 points keep that within 0.3 um of the band-limited lobe at full scale
-(h^2 / 8 max|x''| with h = 2 pi / 2048, x'' = 0.25 m/rad^2)."""
+is not a whole number of ticks, or a speed that changes): the firmware interpolates the table by
+a Catmull-Rom cubic (hc_ctrl.c cam_at); linearly, 2048 points kept it within 0.3 um of the
+band-limited lobe at full scale (h^2 / 8 max|x''| with h = 2 pi / 2048, x'' = 0.25 m/rad^2), a
+ripple of the table's pitch that cost 550 r/min 0.8 um RMS (docs/camming.md)."""
 
 
 def master_model(suite: dict, cam_profile_m, master, rig_params, scale: float = 1.0, names=None,

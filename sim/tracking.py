@@ -188,7 +188,14 @@ class PyMasterRun:
         i = ph // cpr
         f = ph - i * cpr
         t0 = self.table[i]
-        return float(t0 + f * (1.0 / cpr) * (self.table[(i + 1) % n] - t0))
+        if f == 0:
+            return float(t0)
+        tm, t1, t2 = self.table[(i - 1) % n], self.table[(i + 1) % n], self.table[(i + 2) % n]
+        x = f * (1.0 / cpr)                 # Catmull-Rom, as hc_ctrl.c cam_at
+        c1 = 0.5 * (t1 - tm)
+        c2 = tm - 2.5 * t0 + 2.0 * t1 - 0.5 * t2
+        c3 = 0.5 * (t2 - tm) + 1.5 * (t0 - t1)
+        return float(t0 + x * (c1 + x * (c2 + x * c3)))
 
     def run_ticks(self, n: int) -> tuple[np.ndarray, str]:
         from generator.core.timebase import TICK_S

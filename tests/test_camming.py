@@ -204,7 +204,7 @@ def _rises_as_it_slows(rows) -> list:
 
 @pytest.mark.acceptance
 @pytest.mark.parametrize("scale", (pytest.param(1.0, marks=pytest.mark.xfail(
-    strict=True, reason="400 r/min 3.21 um vs 450 r/min 2.75 um (limit 3.16): the pump's 225 Hz ripple is "
+    strict=True, reason="400 r/min 3.21 um vs 450 r/min 2.74 um (limit 3.19): the pump's 225 Hz ripple is "
                         "harmonic 30 of 450 r/min, which the memory learns, and falls between harmonics at "
                         "400 (33.75), where it stays (docs/camming.md)")), 0.1))
 def test_speed_sweep_error_does_not_rise_as_the_master_slows(default_suite, scale):
@@ -212,6 +212,17 @@ def test_speed_sweep_error_does_not_rise_as_the_master_slows(default_suite, scal
     revolution), float32 build: every speed runs, and within the rig's capacity each speed's
     50-revolution mean RMS is at most 1.1x the next faster one's, within two standard errors."""
     assert not _rises_as_it_slows(_sweep_rows(default_suite, scale))
+
+
+@pytest.mark.acceptance
+def test_speed_sweep_holds_without_the_pumps_ripple(default_suite):
+    """The same sweep at full scale on the default rig with its 225 Hz pump ripple removed (a
+    supply whose pulsation does not reach the actuator): the ripple, not synchronous with the
+    master, is what raised 350/400/550/600 r/min; without it every pair within the capacity holds
+    (2.73-3.06 um measured, 3.62 at 650 r/min)."""
+    from sim.rigparams import load_rig
+    rows = _sweep_rows(default_suite, 1.0, rig=load_rig().with_values(hydraulics_ripple_rel=0.0))
+    assert len(rows) >= 8 and not _rises_as_it_slows(rows)
 
 
 def test_rig_capacity_at_the_declared_top_speed():
