@@ -6,6 +6,8 @@ from pathlib import Path
 
 from generator.core.errors import InputError
 
+DENSE_TABLE_POINTS = 2048     # 540 r/min: 9.1 um RMS on the 200-point table, 2.9 on 2048 (docs/camming.md)
+
 
 def register(subparsers) -> None:
     from generator.codegen.render import TARGETS
@@ -18,7 +20,11 @@ def register(subparsers) -> None:
     p.add_argument("--target", required=True, choices=sorted(TARGETS), help="code generation target")
     p.add_argument("--out", default=None, help="output directory (default build/fw-TARGET)")
     p.add_argument("--cam", default=None, help="cam profile CSV (angle_deg, lift_mm); default the built-in lobe")
-    p.add_argument("--rpm", type=float, default=600.0, help="master speed the cam table is sampled for (r/min)")
+    p.add_argument("--rpm", type=float, default=600.0, help="master speed the repetitive period is set for (r/min)")
+    p.add_argument("--table-points", type=int, default=0,
+                   help="cam table points a revolution (default 0: one a tick at --rpm, the paper's table and "
+                        f"the emulator's at that speed; {DENSE_TABLE_POINTS} for a board that runs off --rpm, "
+                        "the table the emulator's off-speed runs use)")
     p.add_argument("--validation", default=None,
                    help="validation JSON of this suite (`hydracam validate`): the automatic selection "
                         "uses only the controllers it found valid (default: every generated one)")
@@ -53,12 +59,16 @@ def run(args: argparse.Namespace) -> int:
 
     suite = load_suite(args.suite)          # refuses a content_hash mismatch
     n = cam_mod.points_per_rev(args.rpm)
+    if args.table_points < 0 or 0 < args.table_points < 64:
+        raise InputError(f"--table-points {args.table_points}: 0 (one a tick) or at least 64")
     profile = cam_mod.load_cam_csv(args.cam, n) if args.cam else None
     table = cam_mod.CamReference(profile, rpm=args.rpm).samples
+    if args.table_points:                   # off --rpm the board interpolates the table: 200 points
+        table = cam_mod.fourier_resample(table, args.table_points)   # were 1.5 um off the lobe, 2048 0.001
     names = fwmodel.controller_order(suite["controllers"], args.controllers)
     validation = load_validation(args.validation, suite) if args.validation else None
     model = fwmodel.build_firmware_model(suite, names, table, suite_hash=suite["content_hash"],
-                                         validation=validation)
+                                         validation=validation, n_per_rev=n)
     unverified = check_verification(args, suite)
     out = Path(args.out or f"build/fw-{args.target}")
     files = firmware.render(model, args.target, out)
