@@ -38,7 +38,9 @@ def run(args: argparse.Namespace) -> int:
                              f"use --engine c for {master.label()}")
         if case.controller == BASELINE:
             raise InputError(f"the baseline {BASELINE} runs on the Python engine: give a whole-tick --rpm")
-    warn_cam(cam, master.speed_bounds(master.t0_s + master.duration_s + 1.0)[1], case.scale, params)
+    from generator.codegen.fwmodel import speed_range
+    warn_cam(cam, master.speed_bounds(master.t0_s + master.duration_s + 1.0)[1], case.scale, params,
+             rpm_max=speed_range(suite)[1])
     if whole_ticks(master):
         res = run_one(suite, case, params, cam, args.engine)
     else:
