@@ -31,13 +31,23 @@ ENGINES = ("python", "c", "c-f32")
 float32 build (generic-f32, what the Cortex-M4F target computes bit for bit)."""
 
 
+def whole_ticks(rpm: float) -> bool:
+    """A revolution of a whole number of ticks at this master speed (one table point a tick)."""
+    n = 120000.0 / float(rpm)
+    return abs(n - round(n)) < 1e-9
+
+
 def run_one(suite, case: TrackingCase, params, cam, engine: str) -> dict:
     if engine in ("c", "c-f32"):
         try:
-            from .emulator import run_case_c
+            from .emulator import run_case_c, run_master_case_c
         except ImportError as exc:                       # pragma: no cover - emulator is part of the package
             raise InputError(f"--engine {engine}: the emulator is unavailable ({exc})") from exc
-        return run_case_c(suite, case, params, cam, target="generic-f32" if engine == "c-f32" else "host")
+        target = "generic-f32" if engine == "c-f32" else "host"
+        if not whole_ticks(case.rpm):                    # any real speed: the master-lag memory, dense table
+            from generator.core.master import constant
+            return run_master_case_c(suite, case, constant(case.rpm), params, cam, target=target)
+        return run_case_c(suite, case, params, cam, target=target)
     from .tracking import run_case
     return run_case(suite, case, params, cam)
 
@@ -65,7 +75,11 @@ def _worker(job):
     from .rigparams import load_rig
     suite = load_suite(suite_path)
     params = load_rig(rig_path) if rig_path else None
-    cam = load_cam_csv(cam_path, points_per_rev(case.rpm)) if cam_path else None
+    if whole_ticks(case.rpm):
+        cam = load_cam_csv(cam_path, points_per_rev(case.rpm)) if cam_path else None
+    else:
+        from .emulator import DENSE_TABLE_N
+        cam = load_cam_csv(cam_path, DENSE_TABLE_N) if cam_path else None
     res = run_one(suite, case, params, cam, engine)
     err = res.pop("error_m", None)
     return case, res, (err if keep_error else None)

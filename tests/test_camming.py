@@ -391,3 +391,21 @@ def test_engage_from_rest_at_three_master_angles(default_suite):
         assert np.abs(np.diff(r)).max() / run.emu.dt <= 1.05 * kin.max_speed_m_s, ang
         assert np.abs(np.diff(r, 2)).max() / run.emu.dt ** 2 <= 1.05 * kin.max_accel_m_s2, ang
         assert np.abs(np.diff(v)).max() <= np.abs(np.diff(steady["v_m"])).max(), ang
+
+
+def test_table3_at_a_speed_of_no_whole_number_of_ticks(default_suite_file, tmp_path, capsys):
+    """`table3 --rpm 540` (222.2 ticks a revolution) runs every controller on the float32 build
+    through the master-lag memory (F x1 2.87 um RMS measured, 50-cycle mean), without the Python
+    baseline; --engine python refuses it with one line."""
+    from generator import cli
+    out = tmp_path / "t3.json"
+    assert cli.main(["table3", "--suite", str(default_suite_file), "--engine", "c-f32", "--rpm", "540",
+                     "--scales", "1", "--jobs", "1", "--out", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    full = [r for r in rows if tuple(r["case"]["plugins"]) == ("fb", "rc", "ff")]
+    assert {r["case"]["controller"] for r in full} == {"A", "B", "C", "D", "E", "F"}
+    assert all(r["case"]["rpm"] == 540 and not r["unstable"] and r["metrics"]["rms_um"] < 10 for r in full)
+    assert "without the baseline" in capsys.readouterr().err
+    assert cli.main(["table3", "--suite", str(default_suite_file), "--rpm", "540", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--engine c" in err[0]

@@ -4,10 +4,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
 
 from generator.core.paper import SCALES as PAPER_SCALES
 from generator.core.errors import InputError
+
+from generator.reference.controllers import BASELINE
 
 from .common import add_inputs, read_inputs, scale, warn_cam
 
@@ -40,6 +43,13 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--scales: expected numbers like 0.1,0.3,1, got {args.scales!r}") from exc
     names = list(suite["controllers"])
     cases = table3_cases(names, scales, args.seed, args.rpm, args.settle_cycles)
+    from sim.table3 import whole_ticks
+    if not whole_ticks(args.rpm):           # any real speed in the range: the generated C only
+        if args.engine == "python":
+            raise InputError(f"--rpm {args.rpm:g}: a revolution of no whole number of ticks runs on --engine c or c-f32")
+        cases = [c for c in cases if c.controller != BASELINE]
+        print(f"table3 at {args.rpm:g} r/min: without the baseline {BASELINE} (the Python engine's, whole-tick "
+              "speeds only)", file=sys.stderr)
     warn_cam(cam, args.rpm, max(scales), params)
     t0 = time.perf_counter()
     traces: dict = {}
