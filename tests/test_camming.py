@@ -409,3 +409,32 @@ def test_table3_at_a_speed_of_no_whole_number_of_ticks(default_suite_file, tmp_p
     assert cli.main(["table3", "--suite", str(default_suite_file), "--rpm", "540", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--engine c" in err[0]
+
+
+def test_cam_out_to_rest_with_the_master_turning(default_suite):
+    """Cam-out by the board's existing scale command (set_cam_scale 0, slewed at the build's
+    0.5/s) at master angles 0, 0.3 and 0.62 revolution, 600 and 540 r/min, float32 build: the
+    reference reaches the rest position exactly while the master turns on, its speed and
+    acceleration stay within the cam's, no command change per tick exceeds the steady tracking's,
+    and the slave is at rest within 20 um (8.4 um measured).  The error through the ramp-down
+    peaks at 104 um (scale 0.82; 14 um steady): asserted bounded, not good (docs/camming.md)."""
+    from generator.core import wire as pr
+    from generator.core.cam import cam_kinematics, synth_cam
+    from sim.emulator import MasterRun
+    from sim.tracking import TrackingCase
+    kin = cam_kinematics(synth_cam(200), 10.0)
+    for rpm, ang in ((600.0, 0.0), (540.0, 0.3), (600.0, 0.62)):
+        run = MasterRun(default_suite, TrackingCase("F", 1.0), constant(rpm), target="generic-f32")
+        run.run_revs(30)
+        steady = run.emu.track(np.zeros(2000), master=run.master.counts(run.k, 2000, run.cpr))
+        run.k += 2000
+        while (run.master.rev(np.array([run.k * run.emu.dt]))[0] - ang) % 1.0 > 0.005:
+            run.run_ticks(1)
+        run.emu.command(pr.encode_set_cam_scale(20, 0.0))
+        rec = run.emu.track(np.zeros(6000), master=run.master.counts(run.k, 6000, run.cpr))
+        r, v, y = rec["r_m"], rec["v_m"], rec["y_m"]
+        assert run.emu.sig.first_fault == 0 and np.all(r[-1000:] == 0.0), (rpm, ang)
+        assert np.abs(np.diff(r)).max() / run.emu.dt <= kin.max_speed_m_s, (rpm, ang)
+        assert np.abs(np.diff(r, 2)).max() / run.emu.dt ** 2 <= kin.max_accel_m_s2, (rpm, ang)
+        assert np.abs(np.diff(v)).max() <= np.abs(np.diff(steady["v_m"])).max(), (rpm, ang)
+        assert np.abs(y[-1000:]).max() < 20e-6 and np.abs(r - y).max() < 200e-6, (rpm, ang)
