@@ -417,7 +417,8 @@ def test_cam_out_to_rest_with_the_master_turning(default_suite):
     reference reaches the rest position exactly while the master turns on, its speed and
     acceleration stay within the cam's, no command change per tick exceeds the steady tracking's,
     and the slave is at rest within 20 um (8.4 um measured).  The error through the ramp-down
-    peaks at 104 um (scale 0.82; 14 um steady): asserted bounded, not good (docs/camming.md)."""
+    peaks at 104 um (14 um steady; proportional to the slew rate, the memory relearning the
+    ramp's s'·cam term): asserted bounded, not good (docs/camming.md)."""
     from generator.core import wire as pr
     from generator.core.cam import cam_kinematics, synth_cam
     from sim.emulator import MasterRun
