@@ -156,6 +156,36 @@ def test_corrupt_command_is_dropped_and_retry_applied_once():
     assert h.state != pr.STATE["TRACKING"]
 
 
+@pytest.mark.parametrize("ping_at", ["after the ACK", "before the tick"])
+def test_a_retry_after_a_ping_is_applied_once(ping_at):
+    """A command, a heartbeat ping, the same command's retry (a slow ACK): applied once, ACKed twice
+    with the same applied index (issue 30: the duplicate check kept only the last frame's seq, and
+    pings are frames, so the retry was applied a second time: a second stop was refused "already
+    stopped", a second set_controller restarted the warm-up)."""
+    h = _firmware("host", 0)
+    h.step()
+    h.read_tx()
+    for ping_seq, cmd in ((9, pr.encode_set_controller(40, 1)), (10, pr.encode_stop(41))):
+        h.command(cmd)
+        if ping_at == "before the tick":
+            h.command(pr.encode_ping(ping_seq, 7))
+        h.step()
+        frames = pr.FrameDecoder().feed(h.read_tx())
+        if ping_at == "after the ACK":
+            h.command(pr.encode_ping(ping_seq, 7))
+            frames += pr.FrameDecoder().feed(h.read_tx())
+        assert [f.values["token"] for f in frames if f.name == "pong"] == [7]
+        h.command(cmd)                                         # the retry
+        h.step()
+        h.step()
+        frames += pr.FrameDecoder().feed(h.read_tx())
+        acks = [a for a in _acks(frames) if a["cmd_id"] != pr.BY_NAME["ping"].id]
+        assert len(acks) == 2 and acks[0] == acks[1], acks
+        assert acks[0]["result"] == pr.RESULT["ACCEPTED"] and acks[0]["applied_index"] > 0
+    assert h.link_stats()["rx_duplicates"] == 2
+    assert h.state != pr.STATE["TRACKING"]
+
+
 def test_telemetry_carries_every_sample():
     h = _firmware("host", 0)
     plant = fx.LinearPlant()
