@@ -115,9 +115,13 @@ def warnings(link, board, now: float) -> list[str]:
     if link.read_only or not link.connected:
         return []
     out = []
+    # judged on the board's clock (issue 30): a board at a fifth of real time (`pil --free` on a
+    # loaded host) makes 0.1 s of samples in 0.5 s of this host's time, and its UART drains at its
+    # pace: the newest sample is 0.5 s old here but 0.1 s of the board's time behind it
     age = link.data_age_s
-    if age is not None and age > MAX_AGE_S:
-        out.append(f"data {age:.1f} s old")
+    rate = link.board_time_rate if link.board_time_rate > 0 else 1.0
+    if age is not None and age * rate > MAX_AGE_S:
+        out.append(f"data {age:.1f} s old" + ("" if rate >= 1.0 else f" ({age * rate:.1f} s of the board's time)"))
     # the share of the board's samples that arrived (its index's advance over the same window), not
     # samples per host second against 2000: a board slower than real time, or a burst of this host's
     # load, is not a link that loses samples

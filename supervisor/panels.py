@@ -21,11 +21,14 @@ def _bits(value: int, table: dict) -> list[str]:
 
 
 def is_stale(s) -> bool:
-    """The values on screen are not the board's present: link down or data late."""
+    """The values on screen are not the board's present: link down or data late (late on the
+    board's own clock: a board at a sixth of real time is 1 s of this host's time behind while
+    only 0.17 s of its own, and is not stale; health.warnings)."""
     L = s.link
     if L.read_only:
         return False
-    return not L.connected or (L.data_age_s is not None and L.data_age_s > STALE_AGE_S)
+    rate = L.board_time_rate if L.board_time_rate > 0 else 1.0
+    return not L.connected or (L.data_age_s is not None and L.data_age_s * rate > STALE_AGE_S)
 
 
 def link_text(s, now: float, paused: bool = False) -> Text:

@@ -232,7 +232,8 @@ def test_a_slow_board_is_shown_slow_not_failing():
             print(f"refreshes DEGRADED or STALE with the host's read loop stalled: {len(bad)}")
             assert all("silent for" in b for b in bad), next(b for b in bad if "silent for" not in b)
             assert "DEGRADED" not in status and "STALE" not in status + metrics
-            assert "LINK OK" in status and "board clock 0.33x real time (6" in status
+            # (the rate as measured from the PONGs on this loaded host: 0.33 or 0.34)
+            assert "LINK OK" in status and re.search(r"board clock 0\.3[234]x real time \(6[4-9]\d ticks/s\)", status)
             shown = float(status.split(" samples/s")[0].split(" of ")[-1])
             assert abs(shown - 2000 / 3) < 20                      # the board's own rate, not 2000
             # the backlog of before the connection: explained, not counted as lost, no garbage
@@ -241,3 +242,76 @@ def test_a_slow_board_is_shown_slow_not_failing():
             assert "over " in metrics and "cycles of 200" in metrics                 # the cycle figures
             await pilot.press("q")
     asyncio.run(main())
+
+
+def _qemu_missing() -> str | None:
+    from sim import pil
+    return pil.missing_tools()
+
+
+@pytest.mark.skipif(_qemu_missing() is not None, reason=f"the QEMU board cannot run here: {_qemu_missing()}")
+def test_a_supervised_pil_free_board_shows_its_own_clock_and_the_cycles(default_suite_file, tmp_path):
+    """issue 30 item 3 on the real thing: `hydracam pil --free` (the cortex-m4f-qemu image
+    free-running in QEMU, the rig on the host; hold mode: the board runs at the rate this host
+    sustains) with the supervisor attached.  Shown: the board's time rate (from the board's own
+    sample index in its PONGs), the cycle figures, LINK OK with no DEGRADED or STALE while the
+    board is healthy (except where this host's own read loop stalled: "silent for"), and no
+    sample counted lost: the backlog of before the connection is reported as such.  Wall time:
+    the image build (cached in the store), QEMU's boot, then 12 s."""
+    import subprocess
+    import sys
+
+    from generator.core.suitefile import load_suite
+    from supervisor.link import SerialLink
+    port = str(tmp_path / "board")
+    p = subprocess.Popen([sys.executable, "-m", "generator.cli", "pil", "--free", "--suite", str(default_suite_file),
+                          "--port", port, "--controllers", "A,C,F", "--controller", "F", "--duration", "120"],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = p.stdout.readline()
+        assert line.startswith("target "), line + p.stdout.read()
+
+        async def main():
+            app = SupervisorApp(SerialLink(port), suite_hash=load_suite(default_suite_file)["content_hash"])
+            async with app.run_test(size=(170, 52)) as pilot:
+                st = app.session.state
+                bad = []
+                marks = []
+                ages = []
+
+                def watch():
+                    s = st.snapshot(1)
+                    if s.board.sample_index is not None:
+                        marks.append((time.monotonic(), s.board.sample_index))
+                    if s.link.clock_settled:
+                        ages.append(s.link.data_age_s)
+                    if s.link.connected and s.link.clock_settled and app.refreshes > 2:
+                        status = _text(app, "#status")
+                        if "DEGRADED" in status or "STALE" in status or "STALE" in _text(app, "#metrics"):
+                            bad.append(status)
+                    return False
+                assert await _until(pilot, lambda: st.snapshot(1).link.clock_settled, 40.0)
+                await _until(pilot, watch, 12.0, step=0.1)
+                status, metrics = _text(app, "#status"), _text(app, "#metrics")
+                s = st.snapshot(1)
+                (ta, ia), (tb, ib) = marks[len(marks) // 4], marks[-1]
+                own = (ib - ia) * DT / (tb - ta)            # the board's index over this test's clock
+                ages = [a for a in ages if a is not None]
+                print(f"\n{status}\n{metrics}\ndata age max {max(ages) * 1e3:.0f} ms over {len(ages)} refreshes; board time rate: supervisor {s.link.board_time_rate:.3f}, "
+                      f"index advance over the last 9 s {own:.3f}; refreshes DEGRADED or STALE with the "
+                      f"host's read loop stalled: {len(bad)}; samples lost {s.link.samples_lost}")
+                assert all("silent for" in b for b in bad), next(b for b in bad if "silent for" not in b)
+                assert "LINK OK" in status and "STALE" not in status + metrics
+                shown = re.search(r"board clock (\d\.\d\d)x real time", status)
+                if own < 0.9:                                 # a board slower than real time says so
+                    assert shown, status
+                if shown:                                     # and the rate shown is its own
+                    assert abs(float(shown.group(1)) - own) <= 0.25 * own + 0.01, (shown.group(0), own)
+                assert "over " in metrics and "cycles of 200" in metrics          # the cycle figures
+                assert s.link.samples_lost == 0 and "samples lost 0" in status
+                await pilot.press("q")
+        asyncio.run(main())
+    finally:
+        p.terminate()
+        out = p.communicate(timeout=30)[0]
+        print(out.strip().splitlines()[-1] if out.strip() else "(no output)")
