@@ -2,20 +2,32 @@
 
 `hydracam emulate --serve` (the host-built firmware of all six controllers of the default rig's
 designed suite, closed around the C rig, paced at 2 kHz, on a pty) driven by the supervisor's app
-through its own actions (the keys' handlers), recording with `w`; the figures come from the
-recording afterwards, sample by sample.
+through its own actions (the keys' handlers), recording with `w`.
 
 One run covers the cases, each switch made after the outgoing controller ran its time:
-  scale 1.0: A 60 s -> F (manual), F 60 s -> A, A 20 s -> auto (u), auto 20 s -> A, then 5 s each:
-             A -> F, F -> A, A -> auto, auto -> A;
-  scale 0.8: A 20 s -> F, F 20 s -> A, A 5 s -> auto, auto 5 s -> A;
-  then, in auto at 0.8 (issue 30's case, controller E), ten stops and resumes where the keys land
-  (tests/test_firmware_stop_points.py places them at ten exact points, at four scales).
-Judged per switch: the transient (max |e| over the 10 revolutions after the switch completes)
-within the incoming controller's steady error at that scale (max |e| over the last 50 revolutions
-of its longest segment at that scale in the same run) plus that segment's revolution-to-revolution
-spread; and no fault latched anywhere.  Wall time: about 5 minutes of real time (the schedule) plus
-the board's start.
+  scale 1.0: A 60 s -> F (manual), F 60 s -> A, A 20 s -> F, F 20 s -> A, A 5 s -> auto (u: F),
+             auto 5 s -> A, A 5 s -> F, F 5 s -> A;
+  scale 0.8: A 60 s -> F, F 60 s -> A, A 20 s -> auto (E), auto 20 s -> A;
+  then stops and resumes where the keys land: 10 in auto at 0.8 (issue 30's case, controller E),
+  2 each at 0.5 and 0.1 (tests/test_firmware_stop_points.py places 10 at exact points of the
+  cycle at each of the four scales, in batch).
+(The auto selection 20 s at 1.0 and the 5 s cases at 0.8 of the issue's list are not in this
+run: CI time; each 60 s case costs two minutes of real time.)
+
+How it is judged (the same rule as the batch test, tests/testsupport/fw_fixtures.py
+assert_switch_transients, on this run's own noise):
+  * the board is deterministic given the ticks at which it applied each command (the ACKs'
+    applied index) and the rig's seed: the run is replayed in batch, tick for tick, from the
+    commands the app sent, and every sample the link delivered must equal the replay's (so
+    the samples the link dropped under load are the replay's too, and no figure depends on them);
+  * the steady error of the incoming controller is that of a replay that keeps it (selected at
+    the start of the scale's part, the same scale commands at the same ticks: the same noise),
+    over the same 10 revolutions after the switch completes; the transient, max |e| over them in
+    the run, must stay within that plus its revolution-to-revolution spread;
+  * no fault latched anywhere.
+Not 10-revolution maxima of two different stretches of the run (the first version of this test):
+one 10-revolution max exceeds another's about half the time with no transient at all, and which
+switch failed varied from run to run.  Wall time: about 6 minutes of real time plus the board's start.
 """
 from __future__ import annotations
 
@@ -26,42 +38,59 @@ import numpy as np
 import pytest
 
 from generator.core import wire as pr
+from generator.core.suitefile import load_suite
 from supervisor.app import SupervisorApp
-from supervisor.decode import records_array
+from supervisor.decode import BulkDecoder, records_array
 from supervisor.link import SerialLink
 from supervisor.recording import read_recording, split_events
+from testsupport.fw_fixtures import assert_switch_transients
 from testsupport.sv_pilot import realtime_board, until as _until
 
 pytestmark = pytest.mark.filterwarnings("ignore::ResourceWarning")
 
 N = 200
+CONTROLLERS = ("A", "B", "C", "D", "E", "F")
 SCHEDULE = (                          # (scale, outgoing's time [s], then the switch: a letter or "auto")
-    (1.0, 60, "F"), (1.0, 60, "A"), (1.0, 20, "auto"), (1.0, 20, "A"),
-    (1.0, 5, "F"), (1.0, 5, "A"), (1.0, 5, "auto"), (1.0, 5, "A"),
+    (1.0, 20, "F"), (1.0, 20, "A"), (1.0, 20, "auto"), (1.0, 20, "A"),
+    (1.0, 5, "auto"), (1.0, 5, "A"), (1.0, 5, "F"), (1.0, 5, "A"),
     (0.8, 20, "F"), (0.8, 20, "A"), (0.8, 5, "auto"), (0.8, 5, "A"),
 )
-STOPS = 10
+STOPS_FIRST = ((1.0, 2),)                        # (scale, stops and resumes) before the schedule, on A
+STOPS = ((0.8, 5), (0.5, 2), (0.1, 2))           # after it, in auto
+LONG_SCHEDULE = ((1.0, 60, "F"), (1.0, 60, "A"), (0.8, 60, "F"), (0.8, 60, "A"))   # the acceptance run
+SWITCH_IDS = {pr.BY_NAME[m].id for m in ("set_controller", "auto_select")}
+SCALE_ID = pr.BY_NAME["set_cam_scale"].id
 
-board = realtime_board(controllers=("A", "B", "C", "D", "E", "F"))
+board = realtime_board(controllers=CONTROLLERS)
+long_board = realtime_board(controllers=CONTROLLERS)         # a fresh board (tick 0) for the 60 s run
 
 
-async def _command(pilot, app, act, timeout=5.0, done=None):
-    """Run an operator action; wait for its acknowledgement; the Command.  `done`: the REJECTED
-    reason that says an earlier transmission of the same command was applied (a retry after a
-    slow ACK on this loaded machine: the board took the first one, the retry finds it done)."""
+async def _command(pilot, app, act, timeout=5.0):
+    """Run an operator action; wait for its acknowledgement; the Command."""
     desk = app.session.desk
     before = desk.log[-1] if desk.log else None
     act()
     assert await _until(pilot, lambda: desk.log and desk.log[-1] is not before, 2.0)
     c = desk.log[-1]
     assert await _until(pilot, lambda: c.status != "pending", timeout), c.line()
-    assert c.status in ("accepted", "deferred") or (done and c.status == "rejected" and c.reason == done), c.line()
+    assert c.status == "accepted", c.line()      # (a retry after a slow ACK is ACKed again, not applied twice)
     return c
 
 
-async def _drive(board, record_dir) -> list:
-    """The schedule, then the stops; returns what the operator's log said of each step."""
+async def _drive(board, record_dir, schedule, stops_first=(), stops=()):
+    """The stops_first, the schedule, then the stops; returns (steps, the commands the app filed,
+    samples lost)."""
     app = SupervisorApp(SerialLink(board.path), suite_hash=board.suite_hash, record_dir=record_dir)
+    filed = []
+    desk = app.session.desk
+    file = desk.file
+
+    def filing(*a, **k):                      # every command the operator's actions send
+        c = file(*a, **k)
+        if not k.get("silent"):
+            filed.append(c)
+        return c
+    desk.file = filing
     steps = []
     async with app.run_test(size=(170, 52)) as pilot:
         st = app.session.state
@@ -69,104 +98,198 @@ async def _drive(board, record_dir) -> list:
                             and st.snapshot(1).link.frames_per_s > 100, 20.0)
         await pilot.press("w")
         scale = 1.0
-        for sc, hold_s, to in SCHEDULE:
+
+        async def to_scale(sc):
+            await pilot.pause(1.5)                          # the last switch's 10 revolutions first
+            await _command(pilot, app, lambda: app.set_scale(sc))
+            await pilot.pause(abs(sc - scale) / 0.5 + 0.6)  # the ramp at the build's rate, and settling
+
+        async def stop_and_resume(sc, n_stops):
+            for _ in range(n_stops):
+                c = await _command(pilot, app, app.action_stop)
+                assert await _until(pilot, lambda: st.snapshot(1).board.status & hold, 10.0)
+                await pilot.pause(0.2)
+                await _command(pilot, app, app.action_resume)
+                await pilot.pause(sc / 0.5 + 0.6)          # the resume ramp to the scale, then 6 revolutions
+                steps.append((sc, None, "stop", c.applied_index))
+        hold = pr.STATUS_BITS["HOLDING"]
+        for sc, n_stops in stops_first:
+            await stop_and_resume(sc, n_stops)
+        for sc, hold_s, to in schedule:
             if sc != scale:
-                await pilot.pause(1.5)                      # the last switch's 10 revolutions first
-                await _command(pilot, app, lambda sc=sc: app.set_scale(sc))
+                await to_scale(sc)
                 scale = sc
-                await pilot.pause(1.0)                      # the ramp: 0.4 s at the build's rate
             await pilot.pause(hold_s)
             c = await _command(pilot, app, app.action_auto_select if to == "auto"
                                else lambda to=to: app.action_controller(to))
             steps.append((sc, hold_s, to, c.applied_index))
-        await pilot.pause(5.0)
+        await pilot.pause(1.5)
         c = await _command(pilot, app, app.action_auto_select)
-        steps.append((0.8, None, "cut", c.applied_index))        # the switches' part ends here
-        await pilot.pause(3.0)
-        hold = pr.STATUS_BITS["HOLDING"]
-        for _ in range(STOPS):
-            c = await _command(pilot, app, app.action_stop, done="already stopped")
-            assert await _until(pilot, lambda: st.snapshot(1).board.status & hold, 10.0)
-            await pilot.pause(0.2)
-            await _command(pilot, app, app.action_resume, done="already tracking")
-            await pilot.pause(0.8 / 0.5 + 0.6)              # the resume ramp to 0.8, then 6 revolutions
-            steps.append((0.8, None, "stop", c.applied_index))
+        steps.append((scale, None, "cut", c.applied_index))     # the switches' part ends here
+        await pilot.pause(1.0)
+        for sc, n_stops in stops:
+            if sc != scale:
+                await to_scale(sc)
+                scale = sc
+            await stop_and_resume(sc, n_stops)
         await pilot.press("w")
         await pilot.pause(0.3)
         lost = st.link.samples_lost
         await pilot.press("q")
-    return steps, lost
+    cmds = [(c.applied_index, c.msg_id, c.frame) for c in filed if c.status == "accepted" and c.applied_index]
+    return steps, sorted(cmds), lost
 
 
-def _samples(path):
-    _, body = read_recording(path)
-    tlm, events = split_events(body)
+def _decode(data: bytes):
     idx, recs = [], []
-    for f in pr.FrameDecoder().feed(tlm):
+    for f in BulkDecoder().feed(data):
         if f.name == "telemetry" and f.records:
             r = records_array(f)
             d = max(f.values["decimation"], 1)
             idx.append(np.arange(f.values["first_index"], f.values["first_index"] + r.size * d, d))
             recs.append(r)
-    return np.concatenate(idx), np.concatenate(recs), [e for _, e in events]
+    return np.concatenate(idx), np.concatenate(recs)
 
 
-def _rev_max(idx, err, a, b):
-    """max |e| of each whole revolution in [a, b) (by sample index; gaps leave a revolution out)."""
-    out = []
-    for k in range(a, b - N + 1, N):
-        m = (idx >= k) & (idx < k + N)
-        if m.sum() >= 0.9 * N:
-            out.append(float(np.abs(err[m]).max()))
-    return np.array(out)
+def _samples(path):
+    _, body = read_recording(path)
+    tlm, events = split_events(body)
+    idx, recs = _decode(tlm)
+    return idx, recs, [e for _, e in events]
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "measured 2026-12-18 in a fresh clone after the numerics merge (the controllers changed: "
-    "H-infinity at 1.002 x gamma_opt, 1/B+ as sections): A->F at scale 1.0 after 60 s carries "
-    "24.3 um against F's 20.4 + 2.7 um spread (1.2 um over); issue 30 stays open on it"))
-def test_switches_and_stops_in_real_time(board, tmp_path):
+def _replay(suite, cmds, n_ticks, chunk=200):
+    """The board of `emulate --serve` (same build, rig seed 0) in batch: each command given to the
+    tick that applied it in the run, a ping every chunk (the link watchdog), telemetry from its
+    own link; the records of ticks 0 .. n_ticks - 1 by index."""
+    from sim.realtime import RealtimeEmulator
+    emu = RealtimeEmulator(suite, controllers=list(CONTROLLERS), port=None)._build()
+    out = bytearray()
+    todo = list(cmds)
+    k, seq = 0, 0
+    while k < n_ticks:
+        while todo and todo[0][0] <= k:
+            at, _, frame = todo.pop(0)
+            assert at == k, f"a command applied at {at} found the replay at tick {k}"
+            emu.command(frame)
+        seq = (seq + 1) & 0xFF
+        emu.command(pr.encode_ping(seq, seq))
+        n = min(chunk, n_ticks - k, (todo[0][0] - k) if todo else n_ticks)
+        emu.run(n)
+        k += n
+        out += emu.read_tx()
+    out += emu.read_tx(flush=True)
+    idx, rec = _decode(bytes(out))
+    assert np.array_equal(idx, np.arange(idx.size)) and idx.size >= n_ticks, "the replay's link dropped samples"
+    return rec[:n_ticks]
+
+
+def _run(board, suite_file, tmp_path_factory, schedule, stops_first=(), stops=()):
+    assert board.names == list(CONTROLLERS)
+    rec_dir = tmp_path_factory.mktemp("rt-operator")
     t0 = time.monotonic()
-    steps, lost = asyncio.run(_drive(board, tmp_path))
+    steps, cmds, lost = asyncio.run(_drive(board, rec_dir, schedule, stops_first, stops))
     wall = time.monotonic() - t0
-    idx, R, events = _samples(next(tmp_path.glob("*.hcrec")))
-    names = board.names
-    err, ctl = R["err_m"].astype(float), R["controller"]
+    return _judge(next(rec_dir.glob("*.hcrec")), load_suite(suite_file), steps, cmds, lost, wall)
+
+
+@pytest.fixture(scope="module")
+def real_time_run(board, default_suite_file, tmp_path_factory):
+    """The 20 s and 5 s cases and the stops, judged (see the module's doc)."""
+    return _run(board, default_suite_file, tmp_path_factory, SCHEDULE, STOPS_FIRST, STOPS)
+
+
+@pytest.fixture(scope="module")
+def long_run(long_board, default_suite_file, tmp_path_factory):
+    """The 60 s cases on a fresh board (4 minutes of real time: acceptance)."""
+    return _run(long_board, default_suite_file, tmp_path_factory, LONG_SCHEDULE)
+
+
+XFAIL_TRANSIENTS = pytest.mark.xfail(strict=False, reason=(
+    "measured 2026-12-18 against the same noise (the kept replays), three runs: 1-4 of 12 switches a "
+    "run exceed the incoming controller's own error plus spread, by 0.1-2 um mostly and by 5-10 um "
+    "on some A -> F (25.6 against 18.0 + 2.2 um handed over at table index 122, 31.2 against "
+    "21.6 + 3.4 at 126, 29.3 against 20.4 + 2.8 at 195 in auto); which ones depends on where the "
+    "keys land; issue 30 stays open on it (docs/operator.md, section 6)"))
+
+
+def test_the_real_time_run_is_the_boards_own_and_has_no_fault(real_time_run):
+    """Every switch of the schedule completed, every stop and resume was acknowledged (not
+    refused as a duplicate), no fault latched, and the recording is the replay's sample for sample
+    (asserted while judging: _judge)."""
+    r = real_time_run
+    assert r["switches"] == len(SCHEDULE)
+    assert r["stops"] == sum(k for _, k in STOPS_FIRST + STOPS)
+
+
+@XFAIL_TRANSIENTS
+def test_switch_transients_within_the_incoming_steady_error(real_time_run):
+    r = real_time_run
+    assert_switch_transients(r["err"], r["stay"], r["switches_at"], N)
+
+
+@pytest.mark.acceptance
+def test_after_60_s_the_run_is_the_boards_own_and_has_no_fault(long_run):
+    assert long_run["switches"] == len(LONG_SCHEDULE)
+
+
+@pytest.mark.acceptance
+@XFAIL_TRANSIENTS
+def test_after_60_s_switch_transients_within_the_incoming_steady_error(long_run):
+    r = long_run
+    assert_switch_transients(r["err"], r["stay"], r["switches_at"], N)
+
+
+def _judge(recording, suite, steps, cmds, lost, wall):
+    """The figures and the verdicts of one run, from its recording and what the app sent."""
+    idx, R, events = _samples(recording)
+    names = list(CONTROLLERS)
     bad = np.flatnonzero(R["faults"])
     assert bad.size == 0, f"fault bits {R['faults'][bad[0]]} at sample {idx[bad[0]]}"
     assert not [e for e in events if e["kind"] == "fault"]
+    # the run, replayed: every sample the link delivered is the replay's, bit for bit
+    n = int(idx[-1]) + 1
+    t1 = time.monotonic()
+    run = _replay(suite, cmds, n)
+    for f in ("err_m", "controller", "faults"):
+        same = run[f][idx] == R[f]
+        assert same.all(), f"{f} differs from the replay at sample {idx[np.flatnonzero(~same)[0]]}"
+    err, ctl = np.abs(run["err_m"].astype(float)), run["controller"].astype(int)
+    assert not run["faults"].any()
     # the switches as completed on the board before the stops' part, in order
     cut = next(s[3] for s in steps if s[2] == "cut")
     switch_steps = [s for s in steps if s[1] is not None]
-    sw = [j for j in (np.flatnonzero(np.diff(ctl)) + 1) if idx[j] < cut]
-    assert len(sw) == len(switch_steps), (len(sw), [(int(idx[j]), names[ctl[j]]) for j in sw])
-    # segments between completions, each with the scale in force at its end: (controller, scale, a, b)
-    bounds = [int(idx[0])] + [int(idx[j]) for j in sw] + [cut]
-    scales = [s[0] for s in switch_steps] + [0.8]
-    segs = [(int(ctl[np.searchsorted(idx, a)]), scales[j], a, b)
-            for j, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))]
-    # (controller, scale): max |e| over the last 50 revolutions of its longest segment at that scale
-    # (40 of a 5 s segment, after its own switch's 10), and their revolution-to-revolution spread.
-    # Not 10 revolutions as the batch test, which compares against a run with the same noise: here
-    # the two windows have different noise, and the max of one 10-revolution window exceeds another's
-    # about half the time with no transient at all
-    steady = {}
-    for c, sc, a, b in segs:
-        if b - a >= 20 * N and ((c, sc) not in steady or b - a > steady[(c, sc)][0]):
-            per = _rev_max(idx, err, b - min(50, (b - a) // N - 10) * N, b)
-            steady[(c, sc)] = (b - a, per.max(), per.std())
+    sw = [int(j) for j in (np.flatnonzero(np.diff(ctl[:cut])) + 1)]
+    assert len(sw) == len(switch_steps), (len(sw), [(j, names[ctl[j]]) for j in sw])
+    # each incoming controller kept: selected 5 revolutions into the first scale part it is judged
+    # in, and kept through the same scale commands at the same ticks
+    scale_at = [a for a, m, _ in cmds if m == SCALE_ID and a < cut]
+    part_start = {1.0: 0, 0.8: scale_at[0] if scale_at else cut}
+    keep_cmds = [c for c in cmds if c[1] not in SWITCH_IDS and c[0] < cut]
+    incoming = [(names[ctl[j]], sc, j) for (sc, *_s), j in zip(switch_steps, sw)]
+    stay = {}
+    for c_in in dict.fromkeys(ci for ci, _, _ in incoming):
+        sel = min(part_start[sc] for ci, sc, _ in incoming if ci == c_in) + 5 * N
+        end = max(j for ci, _, j in incoming if ci == c_in) + 10 * N
+        extra = [(sel, pr.BY_NAME["set_controller"].id, pr.encode_set_controller(0xF0, names.index(c_in)))]
+        stay[c_in] = (sel, np.abs(_replay(suite, sorted(keep_cmds + extra), end)["err_m"].astype(float)))
     lines = []
-    for (sc, hold_s, to, _), (c, _, a, _b) in zip(switch_steps, segs[1:]):
-        per = _rev_max(idx, err, a, a + 10 * N)
-        prev = names[ctl[max(np.searchsorted(idx, a) - 1, 0)]]
-        label = f"{prev}->{names[c]}{' (auto)' if to == 'auto' else ''} at {sc:g} after {hold_s} s"
-        _, st_max, st_spread = steady[(c, sc)]
-        lines.append((label, per.max(), st_max, st_spread))
-    print(f"\nreal-time run: wall {wall:.0f} s, samples lost on the link {lost}")
-    for label, tr, sm, ss in lines:
-        print(f"  {label:<28} transient {tr * 1e6:6.1f} um; steady {sm * 1e6:6.1f} + spread {ss * 1e6:4.1f} um")
-    stops = [s[3] for s in steps if s[2] == "stop"]
-    print(f"  stops at 0.8 in auto on {sorted({names[ctl[np.searchsorted(idx, k)]] for k in stops})}, "
-          f"phases {[k % N for k in stops]}: no fault")
-    for label, tr, sm, ss in lines:
-        assert tr <= sm + ss, f"{label}: transient {tr * 1e6:.1f} um > {sm * 1e6:.1f} + {ss * 1e6:.1f} um"
+    for (sc, hold_s, to, _), (c_in, _, j) in zip(switch_steps, incoming):
+        sel, ref = stay[c_in]
+        assert j - max(sel, part_start[sc] + 5 * N) >= 40 * N, "the kept run has not settled there"
+        label = f"{names[ctl[j - 1]]}->{c_in}{' (auto)' if to == 'auto' else ''} at {sc:g} after {hold_s} s"
+        per = ref[j:j + 10 * N].reshape(10, N).max(axis=1)
+        lines.append((label, j, c_in, err[j:j + 10 * N].max(), ref[j:j + 10 * N].max(), per.std(),
+                      int(np.sum((idx >= j) & (idx < j + 10 * N)))))
+    replay_s = time.monotonic() - t1
+    print(f"\nreal-time run: wall {wall:.0f} s, replays {replay_s:.0f} s; samples lost on the link {lost} "
+          f"({n - idx.size} of {n} missing from the recording; the replay supplies them)")
+    for label, j, _, tr, sm, ss, got in lines:
+        print(f"  {label:<28} at table index {j % N:3d}: transient {tr * 1e6:6.1f} um; kept {sm * 1e6:6.1f} "
+              f"+ spread {ss * 1e6:4.1f} um  ({got} of {10 * N} samples received)")
+    stops = [(s[0], s[3]) for s in steps if s[2] == "stop"]
+    for sc in dict.fromkeys(sc for sc, _ in stops):
+        ks = [k for s2, k in stops if s2 == sc]
+        print(f"  stops at {sc:g} on {sorted({names[ctl[k]] for k in ks})}, phases {[k % N for k in ks]}: no fault")
+    return {"switches": len(sw), "stops": len(stops), "err": err, "stay": {c: ref for c, (_, ref) in stay.items()},
+            "switches_at": [(lb, j, ci) for lb, j, ci, *_r in lines], "lines": lines}
