@@ -4,15 +4,16 @@
 designed suite, closed around the C rig, paced at 2 kHz, on a pty) driven by the supervisor's app
 through its own actions (the keys' handlers), recording with `w`.
 
-One run covers the cases, each switch made after the outgoing controller ran its time:
-  scale 1.0: A 60 s -> F (manual), F 60 s -> A, A 20 s -> F, F 20 s -> A, A 5 s -> auto (u: F),
-             auto 5 s -> A, A 5 s -> F, F 5 s -> A;
-  scale 0.8: A 60 s -> F, F 60 s -> A, A 20 s -> auto (E), auto 20 s -> A;
-  then stops and resumes where the keys land: 10 in auto at 0.8 (issue 30's case, controller E),
-  2 each at 0.5 and 0.1 (tests/test_firmware_stop_points.py places 10 at exact points of the
-  cycle at each of the four scales, in batch).
-(The auto selection 20 s at 1.0 and the 5 s cases at 0.8 of the issue's list are not in this
-run: CI time; each 60 s case costs two minutes of real time.)
+Two runs, each on a fresh board (so that it replays from tick 0), each switch made after the
+outgoing controller ran its time:
+  integration: 2 stops at 1.0 on A; at 1.0 A 20 s -> F, F 20 s -> A, A 20 s -> auto (u: F),
+             auto 20 s -> A, A 5 s -> auto, auto 5 s -> A, A 5 s -> F, F 5 s -> A; at 0.8 A 20 s -> F,
+             F 20 s -> A, A 5 s -> auto (E), auto 5 s -> A; then stops and resumes where the keys land,
+             in auto: 5 at 0.8 (issue 30's case, controller E), 2 at 0.5, 2 at 0.1
+             (tests/test_firmware_stop_points.py places 10 at exact points at each of the four
+             scales, in batch: the same engine, as the replay below shows);
+  acceptance: A 60 s -> F, F 60 s -> A at 1.0 and at 0.8 (4 minutes of real time).
+(Not in either: the automatic selection after 60 s, the 5 s manual cases at 0.8: CI time.)
 
 How it is judged (the same rule as the batch test, tests/testsupport/fw_fixtures.py
 assert_switch_transients, on this run's own noise):
@@ -27,7 +28,7 @@ assert_switch_transients, on this run's own noise):
   * no fault latched anywhere.
 Not 10-revolution maxima of two different stretches of the run (the first version of this test):
 one 10-revolution max exceeds another's about half the time with no transient at all, and which
-switch failed varied from run to run.  Wall time: about 6 minutes of real time plus the board's start.
+switch failed varied from run to run.  Wall time here: 4 min 8 s (integration), 4 min 46 s (acceptance).
 """
 from __future__ import annotations
 
