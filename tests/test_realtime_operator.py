@@ -8,12 +8,12 @@ Two runs, each on a fresh board (so that it replays from tick 0), each switch ma
 outgoing controller ran its time:
   integration: 2 stops at 1.0 on A; at 1.0 A 20 s -> F, F 20 s -> A, A 20 s -> auto (u: F),
              auto 20 s -> A, A 5 s -> auto, auto 5 s -> A, A 5 s -> F, F 5 s -> A; at 0.8 A 20 s -> F,
-             F 20 s -> A, A 5 s -> auto (E), auto 5 s -> A; then stops and resumes where the keys land,
+             F 20 s -> A, A 5 s -> auto (E), auto 5 s -> A, A 5 s -> F, F 5 s -> A; then stops and resumes where the keys land,
              in auto: 5 at 0.8 (issue 30's case, controller E), 2 at 0.5, 2 at 0.1
              (tests/test_firmware_stop_points.py places 10 at exact points at each of the four
              scales, in batch: the same engine, as the replay below shows);
   acceptance: A 60 s -> F, F 60 s -> A at 1.0 and at 0.8 (4 minutes of real time).
-(Not in either: the automatic selection after 60 s, the 5 s manual cases at 0.8: CI time.)
+(Not in either: the automatic selection after 60 s: CI time.)
 
 How it is judged (the same rule as the batch test, tests/testsupport/fw_fixtures.py
 assert_switch_transients, on this run's own noise):
@@ -54,7 +54,7 @@ CONTROLLERS = ("A", "B", "C", "D", "E", "F")
 SCHEDULE = (                          # (scale, outgoing's time [s], then the switch: a letter or "auto")
     (1.0, 20, "F"), (1.0, 20, "A"), (1.0, 20, "auto"), (1.0, 20, "A"),
     (1.0, 5, "auto"), (1.0, 5, "A"), (1.0, 5, "F"), (1.0, 5, "A"),
-    (0.8, 20, "F"), (0.8, 20, "A"), (0.8, 5, "auto"), (0.8, 5, "A"),
+    (0.8, 20, "F"), (0.8, 20, "A"), (0.8, 5, "auto"), (0.8, 5, "A"), (0.8, 5, "F"), (0.8, 5, "A"),
 )
 STOPS_FIRST = ((1.0, 2),)                        # (scale, stops and resumes) before the schedule, on A
 STOPS = ((0.8, 5), (0.5, 2), (0.1, 2))           # after it, in auto
@@ -207,11 +207,12 @@ def long_run(long_board, default_suite_file, tmp_path_factory):
 
 
 XFAIL_TRANSIENTS = pytest.mark.xfail(strict=False, reason=(
-    "measured 2026-12-18 against the same noise (the kept replays), three runs: 1-4 of 12 switches a "
-    "run exceed the incoming controller's own error plus spread, by 0.1-2 um mostly and by 5-10 um "
-    "on some A -> F (25.6 against 18.0 + 2.2 um handed over at table index 122, 31.2 against "
-    "21.6 + 3.4 at 126, 29.3 against 20.4 + 2.8 at 195 in auto); which ones depends on where the "
-    "keys land; issue 30 stays open on it (docs/operator.md, section 6)"))
+    "measured 2026-12-18 against the same noise (the kept replays), five runs: 1-4 of the 12-14 "
+    "switches of a run exceed the incoming controller's own error plus spread, by 0.1-3 um mostly and "
+    "by 5-11 um on some switches to F or E (A->F handed over at table index 122: 25.6 against "
+    "18.0 + 2.2 um; in auto: A->F at 126: 31.2 against 21.6 + 3.4, at 195: 29.3 against 20.4 + 2.8, "
+    "A->E at 97: 25.8 against 14.3 + 2.0); which ones depends on where the keys land; the 60 s run "
+    "had 4 of 4 within; issue 30 stays open on it (docs/operator.md, section 6)"))
 
 
 def test_the_real_time_run_is_the_boards_own_and_has_no_fault(real_time_run):
