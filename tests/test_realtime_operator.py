@@ -66,14 +66,16 @@ board = realtime_board(controllers=CONTROLLERS)
 long_board = realtime_board(controllers=CONTROLLERS)         # a fresh board (tick 0) for the 60 s run
 
 
-async def _command(pilot, app, act, timeout=5.0):
-    """Run an operator action; wait for its acknowledgement; the Command."""
+async def _command(pilot, app, act, timeout=15.0):
+    """Run an operator action; wait for its acknowledgement (a late one too: on this loaded host
+    the pty's host-to-board direction once stalled for 3 s, "applied at sample N, late ACK after
+    2932 ms"); the Command."""
     desk = app.session.desk
     before = desk.log[-1] if desk.log else None
     act()
     assert await _until(pilot, lambda: desk.log and desk.log[-1] is not before, 2.0)
     c = desk.log[-1]
-    assert await _until(pilot, lambda: c.status != "pending", timeout), c.line()
+    assert await _until(pilot, lambda: c.status not in ("pending", "timeout"), timeout), c.line()
     assert c.status == "accepted", c.line()      # (a retry after a slow ACK is ACKed again, not applied twice)
     return c
 
