@@ -110,3 +110,22 @@ def apply(rig: RigParams, cond: dict) -> RigParams:
     if "p_supply_pa" in cond:
         v["hydraulics_p_supply"] = cond["p_supply_pa"]
     return RigParams(rig.path, f"{rig.name}@{label(cond)}", v)
+
+
+def condition_model(rig: RigParams) -> dict:
+    """What maps a rig's values to the condition the machine senses (sensed): the rig file's
+    reference bulk modulus and its temperature model (a JSON-able dict, for campaign workers)."""
+    c = coefficients(rig)
+    return {"t_ref": c["t_ref"], "beta_temp_coeff": c["beta_temp_coeff"],
+            "beta_ref": float(rig.values["hydraulics_beta"])}
+
+
+def sensed(model: dict, values: dict) -> dict[str, float]:
+    """The condition the machine reports for a rig with these values: the oil temperature at
+    which the temperature model gives the rig's bulk modulus (the sensor's reading; the model
+    inverted), and the tool mass (the tool in use is known: the moving mass).  A tolerance spec
+    draws the bulk modulus and the viscous friction independently, so the viscous friction (and
+    the supply) drift inside a band, unseen by the selection."""
+    beta = float(values["hydraulics_beta"])
+    t = model["t_ref"] + (beta / model["beta_ref"] - 1.0) / model["beta_temp_coeff"]
+    return {"oil_temp_c": float(t), "mass_kg": float(values["actuator_mass"])}

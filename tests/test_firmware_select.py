@@ -73,7 +73,8 @@ def select_lib(tmp_path_factory):
     subprocess.run(["gcc", "-std=c99", "-O2", *fw.WARN, "-fPIC", "-shared", str(out / "hc_select.c"),
                     "-o", str(so)], check=True)
     ffi = cffi.FFI()
-    ffi.cdef("uint32_t hc_select(uint32_t current, double scale, double cam_amp_m, uint8_t *reason);")
+    ffi.cdef("uint32_t hc_select(uint32_t current, double scale, double cam_amp_m, double speed_ratio, "
+             "uint32_t band, uint8_t *reason);")
     return ffi, ffi.dlopen(str(so))
 
 
@@ -84,7 +85,7 @@ def test_c_select_equals_python_twin(select_lib):
     n = 0
     for cur in (0, 1, 2, 3):
         for scale in np.r_[np.linspace(-1.2, 1.2, 2401), 0.0]:
-            got = lib.hc_select(cur, float(scale), sel["cam_amp_m"], why)
+            got = lib.hc_select(cur, float(scale), sel["cam_amp_m"], 1.0, 0, why)
             assert (got, why[0]) == selection.select(sel, cur, float(scale)), (cur, scale)
             n += 1
     assert n == 4 * 2402

@@ -41,6 +41,9 @@ def run(args: argparse.Namespace) -> int:
                        None if args.scheduler else args.workers, args.scheduler, not args.no_progress)
     print(format_summary({"name": "verify", "n_cases": sum(g["n"] for g in doc["groups"]),
                           "groups": [{**g, "strongest": None} for g in doc["groups"]]}))
+    from sim.campaign.verify import format_bands
+    for line in format_bands(doc):
+        print(line)
     for x in doc["criteria"]:
         print(f"  {'holds' if x['holds'] else 'FAILS'}: {x['what']} ({x['figure']:.0%})")
     print(f"verification written to {doc['path']}; campaign report {doc['report']}")

@@ -128,15 +128,18 @@ def build_firmware_model(suite: dict, controllers: list[str], cam_table_m: np.nd
     recs = _controller_records(suite)
     if not controllers:
         raise InputError("no controllers selected")
+    bands, band_of, board = _bands(suite, controllers)
+    if bands:
+        controllers = [c for b in bands for c in b.pop("keys")]
     unknown = [c for c in controllers if c not in recs]
     if unknown:
         raise InputError(f"controllers {', '.join(unknown)} not in the suite (has {', '.join(sorted(recs))})")
     if len(set(controllers)) != len(controllers):
         raise InputError("a controller is selected twice")
-    if len(controllers) > 16:
-        raise InputError("at most 16 controllers can be generated")
+    if len(controllers) > MAX_CONTROLLERS:
+        raise InputError(f"at most {MAX_CONTROLLERS} controllers can be generated, {len(controllers)} asked")
     try:
-        protocol.encode_names(controllers)          # the board reports them in PONG
+        protocol.encode_names(board or controllers)          # the board reports them in PONG
     except ValueError as exc:
         raise InputError(str(exc)) from None
     cam = np.asarray(cam_table_m, float)
@@ -149,16 +152,45 @@ def build_firmware_model(suite: dict, controllers: list[str], cam_table_m: np.nd
     for name in controllers:
         rec = recs[name]
         plug = _plugins_for(name, rec, cam.size, dt)
-        out.append({"name": name, "sos": _sos_rows(name, rec["kfb_sos"]),
+        out.append({"name": board[len(out)] if board else name, "sos": _sos_rows(name, rec["kfb_sos"]),
                     "rc": _rc_record(name, plug["rc"], cam.size), "ff": _ff_record(name, plug["ff"])})
     model = {
         "schema": SCHEMA, "suite_hash": str(suite_hash), "generator_version": GENERATOR_VERSION,
         "dt": DT_S, "cam": {"n": int(cam.size), "table_m": _floats(cam)},
         "u_limit_m": float(u_limit_m), "controllers": out,
-        "selection": selection.build_selection(recs, list(controllers), cam, validation),
+        "selection": selection.build_selection(recs, list(controllers), cam, validation, band_of=band_of),
     }
+    if bands:
+        model["bands"] = bands
     record(model)
     return model
+
+
+MAX_CONTROLLERS = 32     # the board's names (PONG, wire.NAMES_LEN) and the controller index (u8)
+
+
+def _bands(suite: dict, controllers: list[str]):
+    """([band records of the model], [band of each controller], [board names]) of a banded suite
+    (schema hydracam-suite/2), ([], None, None) of a one-band suite.  A banded board carries every
+    band's controllers, band by band in the suite's order and the same ranges in each (index =
+    band x ranges + range: set_condition moves a manual choice to the same range of the new band);
+    its board names are range and band index ("F0", "A1")."""
+    if not suite.get("bands"):
+        return [], None, None
+    if sorted(controllers) != sorted(suite["controllers"]):
+        raise InputError("a banded suite's firmware carries every band's controllers (--controllers all)")
+    bands, band_of, board = [], [], []
+    for i, b in enumerate(suite["bands"]):
+        rngs = sorted(b["controllers"])
+        keys = [b["controllers"][r] for r in rngs]
+        rec = {"name": b["name"], "keys": keys, "controllers": list(range(len(board), len(board) + len(keys)))}
+        for k in ("oil_temp_c", "mass_kg"):
+            if k in b.get("ranges", {}):
+                rec[k] = [float(x) for x in b["ranges"][k]]
+        bands.append(rec)
+        band_of += [i] * len(keys)
+        board += [f"{r}{i}" for r in rngs]
+    return bands, band_of, board
 
 
 def record(model: dict) -> records.FirmwareModel:

@@ -18,6 +18,16 @@ validation results:
   largest;  hysteresis: a switch down happens only once a (1 + margin) < top (1 - hysteresis) of
   the smaller range, so a scale hovering at a boundary does not chatter.
 
+* the motion at master speed ratio rho = (speed / the cam table's design speed, one table
+  revolution per N ticks) demands velocity ~ rho and acceleration ~ rho^2 of the same excursion:
+  the amplitude it is compared with is a max(rho, rho^2), so a faster master moves to a larger
+  range (issue 29, item 5).  rho = 1 (the design speed: 600 r/min for N = 200) multiplies by 1
+  exactly: the choice there is what the scale alone gives.  rho = 0 (master not moving, or the
+  first tick) also counts as 1: a stopped master demands no motion, the choice stays the scale's;
+* a banded suite (schema hydracam-suite/2): each table row belongs to a band; the board puts a
+  band in force from the measured condition (set_condition: oil temperature, tool mass;
+  `select_band`, firmware hc_select_band) and `select` then chooses among that band's rows only.
+
 `select` is the Python twin of firmware_templates/hc_select.c.j2 (same arithmetic, same reason
 codes, protocol.SELECT_REASON); tests/test_firmware_select.py runs the two side by side.
 """
@@ -58,8 +68,9 @@ def _validation_verdict(name: str, validation: dict | None) -> str:
 
 
 def build_selection(suite_controllers: dict, names: list[str], cam_table_m, validation: dict | None = None,
-                    margin: float = MARGIN, hysteresis: float = HYSTERESIS) -> dict:
-    """The table for the generated controllers `names` (index = position in names)."""
+                    margin: float = MARGIN, hysteresis: float = HYSTERESIS, band_of: list[int] | None = None) -> dict:
+    """The table for the generated controllers `names` (index = position in names); band_of[i]:
+    the band of controller i (None: one band), rows sorted by band, then by range top."""
     if not (0 <= margin < 1 and 0 <= hysteresis < 1):
         raise InputError(f"selection margin {margin} and hysteresis {hysteresis} must lie in [0, 1)")
     rows, excluded = [], []
@@ -71,25 +82,40 @@ def build_selection(suite_controllers: dict, names: list[str], cam_table_m, vali
         if why:
             excluded.append({"name": name, "why": why})
             continue
-        rows.append({"index": i, "name": name, "top_m": float(max(amps)) * 1e-3})
+        rows.append({"index": i, "name": name, "top_m": float(max(amps)) * 1e-3,
+                     **({"band": int(band_of[i])} if band_of and band_of[i] else {})})
     note = ""
     if not rows:                      # nothing validated: the ranges alone (say so)
         note = "no generated controller passed the validation: the table uses all of them by range alone"
-        rows = [{"index": i, "name": n, "top_m": float(max(suite_controllers[n]["range_amplitudes_mm"])) * 1e-3}
+        rows = [{"index": i, "name": n, "top_m": float(max(suite_controllers[n]["range_amplitudes_mm"])) * 1e-3,
+                 **({"band": int(band_of[i])} if band_of and band_of[i] else {})}
                 for i, n in enumerate(names)]
         excluded = []
-    rows.sort(key=lambda r: (r["top_m"], r["index"]))
+    rows.sort(key=lambda r: (r.get("band", 0), r["top_m"], r["index"]))
     return {"cam_amp_m": cam_amplitude_m(cam_table_m), "margin": float(margin), "hysteresis": float(hysteresis),
             "validated": validation is not None, "table": rows, "excluded": excluded, "note": note}
 
 
-def select(sel: dict, current: int, scale: float, cam_amp_m: float | None = None) -> tuple[int, int]:
-    """(controller index, SELECT_REASON) for the motion scale x cam_amp_m, the controller in use
-    being `current` (an index; one not in the table counts as none).  The firmware's hc_select()."""
+def speed_factor(rho: float) -> float:
+    """max(rho, rho^2), 1 at rho = 0 (see the module doc)."""
+    rho = abs(float(rho))
+    if rho == 0.0:
+        return 1.0
+    return rho * rho if rho > 1.0 else rho
+
+
+def select(sel: dict, current: int, scale: float, cam_amp_m: float | None = None, speed_ratio: float = 1.0,
+           band: int = 0) -> tuple[int, int]:
+    """(controller index, SELECT_REASON) for the motion scale x cam_amp_m at master speed ratio
+    speed_ratio, among the rows of `band`, the controller in use being `current` (an index; one
+    not in the band's rows counts as none).  The firmware's hc_select()."""
     amp = sel["cam_amp_m"] if cam_amp_m is None else cam_amp_m
-    need = abs(scale) * amp * (1.0 + sel["margin"])
-    tops = [r["top_m"] for r in sel["table"]]
-    idx = [r["index"] for r in sel["table"]]
+    need = abs(scale) * amp * (1.0 + sel["margin"]) * speed_factor(speed_ratio)
+    rows = [r for r in sel["table"] if r.get("band", 0) == band]
+    if not rows:                      # no row in this band (not generated): keep
+        return current, SELECT_REASON["HOLD"]
+    tops = [r["top_m"] for r in rows]
+    idx = [r["index"] for r in rows]
     n = len(tops)
     k_up = next((k for k in range(n) if tops[k] >= need), None)
     if k_up is None:
@@ -118,3 +144,15 @@ def describe(sel: dict) -> list[str]:
         if lo >= 1.0:
             break
     return lines
+
+
+def select_band(bands: list[dict], oil_temp_c: float, mass_kg: float, current: int = 0) -> tuple[int, bool]:
+    """(band index, accepted) for a measured condition: the first band (model order) whose every
+    range holds it (inclusive; "oil_temp_c", "mass_kg" as [low, high], absent = unbounded);
+    outside every band: (current, False), the band in force is kept.  The firmware's
+    hc_select_band() and its set_condition."""
+    for i, b in enumerate(bands):
+        t, m = b.get("oil_temp_c"), b.get("mass_kg")
+        if (t is None or t[0] <= oil_temp_c <= t[1]) and (m is None or m[0] <= mass_kg <= m[1]):
+            return i, True
+    return current, False

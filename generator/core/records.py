@@ -120,8 +120,24 @@ class Controller(_Record):
     conditions: dict[str, ConditionFamily] | None = None    # a design over several operating conditions
 
 
+Range = Annotated[list[float], Meta(min_length=2, max_length=2)]
+
+
+class Band(_Record):
+    """An operating band of a banded suite (schema hydracam-suite/2): the condition ranges it holds
+    (key of generator.core.suitefile.BAND_KEYS -> [low, high], both inclusive; a key left out is
+    not bounded), its controllers (range name -> key in the suite's `controllers`) and what it
+    was designed from (the FRF files and the conditions of their sweeps)."""
+    name: str
+    controllers: dict[str, str]
+    ranges: dict[str, Range] = {}
+    frf: list[str] = []
+    designed_at: list[str] = []
+    note: str = ""
+
+
 class Suite(_Record):
-    """The suite document (schema hydracam-suite/1)."""
+    """The suite document (schema hydracam-suite/1: one band, implicit; hydracam-suite/2: `bands`)."""
     schema: str
     sample_time_s: float
     controllers: dict[str, Controller]
@@ -132,6 +148,7 @@ class Suite(_Record):
     lvdt: Tf | None = None
     plugin_n_per_rev: int | None = None
     timing: dict | None = None
+    bands: list[Band] | None = None
 
 
 class FwRc(_Record):
@@ -170,6 +187,7 @@ class FwSelRow(_Record):
     index: int                   # controller index in the generated firmware
     name: str
     top_m: float                 # top of its design range (amplitude it covers)
+    band: int = 0                # its operating band (a banded suite; generator.codegen.selection)
 
 
 class FwSelExcluded(_Record):
@@ -188,6 +206,15 @@ class FwSelection(_Record):
     note: str = ""
 
 
+class FwBand(_Record):
+    """An operating band of a banded board: its condition ranges (absent = unbounded) and its
+    controllers (indices, the same ranges in each band)."""
+    name: str
+    controllers: list[int]
+    oil_temp_c: Range | None = None
+    mass_kg: Range | None = None
+
+
 class FirmwareModel(_Record):
     """The flat model the templates render (schema hydracam-fwmodel/2, generator.codegen.fwmodel)."""
     schema: str
@@ -198,6 +225,7 @@ class FirmwareModel(_Record):
     u_limit_m: float
     controllers: list[FwController]
     selection: FwSelection | None = None
+    bands: list[FwBand] | None = None
 
 
 def check(doc, record_type, where: str):

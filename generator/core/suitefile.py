@@ -16,6 +16,11 @@ from . import records
 from .errors import InputError
 
 SCHEMA = "hydracam-suite/1"
+SCHEMA_BANDS = "hydracam-suite/2"   # 2: `bands`, controllers per operating band (a /1 suite is one band)
+SCHEMAS = (SCHEMA, SCHEMA_BANDS)
+# the conditions a band is bounded in: the oil temperature sensor and the tool on the carrier (its
+# mass), both known to the machine (sim/conditions.py KEYS names the same quantities)
+BAND_KEYS = {"oil_temp_c": "deg C", "mass_kg": "kg"}
 CONTROLLER_KEYS = ("range_amplitudes_mm", "break_frequency_rad_s", "rp_peak", "kfb_z", "kfb_sos",
                    "nominal_plant", "wr", "uncertainty", "order_full", "order_kept",
                    "regularisation", "condition_11", "stable", "plugins")
@@ -71,8 +76,8 @@ def load_suite(path) -> dict:
         raise InputError(f"{path}: not valid JSON ({exc})") from None
     if not isinstance(doc, dict):
         raise InputError(f"{path}: top level must be an object")
-    if doc.get("schema") != SCHEMA:
-        raise InputError(f"{path}: schema must be {SCHEMA!r}, found {doc.get('schema')!r}")
+    if doc.get("schema") not in SCHEMAS:
+        raise InputError(f"{path}: schema must be one of {', '.join(map(repr, SCHEMAS))}, found {doc.get('schema')!r}")
     if doc.get("content_hash") != content_hash(doc):
         raise InputError(f"{path}: content_hash does not match the content (file altered or corrupt)")
     _check_finite(doc, path.name)
@@ -90,7 +95,76 @@ def load_suite(path) -> dict:
             raise InputError(f"{path}: controller {name}: kfb_sos rows must have 6 coefficients")
         records.check(c, records.Controller, f"{path}: controller {name}")
     records.check({**doc, "controllers": {}}, records.Suite, str(path))
+    check_bands(doc, str(path))
     return doc
+
+
+def check_bands(doc: dict, where: str) -> None:
+    """A /2 suite's bands: named once each, ranges of BAND_KEYS with low <= high, every band the same
+    range names, each naming controllers of the suite, every controller in one band; a /1 suite has none."""
+    bands = doc.get("bands")
+    if doc.get("schema") == SCHEMA:
+        if bands is not None:
+            raise InputError(f"{where}: 'bands' needs schema {SCHEMA_BANDS!r}")
+        return
+    if not isinstance(bands, list) or not bands:
+        raise InputError(f"{where}: schema {SCHEMA_BANDS} needs a non-empty 'bands' list")
+    seen, used = set(), {}
+    first = None
+    for i, b in enumerate(bands):
+        rec = records.check(b, records.Band, f"{where}: bands[{i}]")
+        if rec.name in seen or not rec.name.strip():
+            raise InputError(f"{where}: bands[{i}]: band name {rec.name!r} empty or given twice")
+        seen.add(rec.name)
+        for key, (lo, hi) in rec.ranges.items():
+            if key not in BAND_KEYS:
+                raise InputError(f"{where}: band {rec.name}: unknown condition {key!r} (expected {', '.join(BAND_KEYS)})")
+            if not lo <= hi:
+                raise InputError(f"{where}: band {rec.name}: {key} range [{lo:g}, {hi:g}] is empty")
+        if first is None:
+            first = sorted(rec.controllers)
+        elif sorted(rec.controllers) != first:
+            raise InputError(f"{where}: band {rec.name} has ranges {sorted(rec.controllers)}, band "
+                             f"{bands[0]['name']} {first}: every band carries the same ranges")
+        for rng, key in rec.controllers.items():
+            if key not in doc["controllers"]:
+                raise InputError(f"{where}: band {rec.name}: controller {key!r} ({rng}) is not in the suite")
+            if key in used:
+                raise InputError(f"{where}: controller {key!r} is in bands {used[key]} and {rec.name}")
+            used[key] = rec.name
+    extra = sorted(set(doc["controllers"]) - set(used))
+    if extra:
+        raise InputError(f"{where}: controllers {', '.join(extra)} belong to no band")
+
+
+def bands(doc: dict) -> list[dict]:
+    """The suite's bands; a /1 suite is one band, "design", unbounded (it records no condition
+    ranges: it claims nothing about the condition, and every condition selects it), its
+    controllers by their own names."""
+    if doc.get("bands"):
+        return [dict(b) for b in doc["bands"]]
+    return [{"name": "design", "ranges": {}, "controllers": {n: n for n in doc["controllers"]},
+             "note": "a one-condition suite (schema hydracam-suite/1): no condition ranges recorded"}]
+
+
+def band_of(band_list: list[dict], cond: dict) -> dict | None:
+    """The first band whose every range holds the condition (keys of BAND_KEYS; a bounded key the
+    condition does not give does not hold), or None: the condition is outside every band."""
+    for b in band_list:
+        if all(k in cond and lo <= cond[k] <= hi for k, (lo, hi) in b.get("ranges", {}).items()):
+            return b
+    return None
+
+
+def band_suite(doc: dict, band: dict) -> dict:
+    """One band of a suite as a one-band (/1) suite document: its controllers by their range names
+    (what one band's firmware runs), with its own content hash."""
+    out = {k: v for k, v in doc.items() if k not in ("bands", "content_hash", "timing")}
+    out["schema"] = SCHEMA
+    out["controllers"] = {rng: doc["controllers"][key] for rng, key in band["controllers"].items()}
+    out["source"] = f"{doc.get('source', '')} band {band['name']}".strip()
+    out["content_hash"] = content_hash(out)
+    return out
 
 
 def suite_record(doc: dict) -> records.Suite:

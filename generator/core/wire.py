@@ -46,7 +46,7 @@ CRC_LEN = 2
 MAX_PAYLOAD = 255
 MAX_FRAME = 2 + HEADER_LEN + MAX_PAYLOAD + CRC_LEN + (HEADER_LEN + MAX_PAYLOAD + CRC_LEN) // 254 + 1
 
-NAMES_LEN = 32                  # bytes of PONG's `names` (c32): 16 one-letter names and their commas fit
+NAMES_LEN = 128                 # bytes of PONG's `names` (c32): 32 names such as "F12" (a banded board) fit
 _FMT = {"u8": "B", "u16": "H", "u32": "I", "i32": "i", "f32": "f", "c32": f"{NAMES_LEN}s"}
 _CTYPE = {"u8": "uint8_t", "u16": "uint16_t", "u32": "uint32_t", "i32": "int32_t", "f32": "float",
           "c32": "char"}
@@ -138,7 +138,8 @@ REASON = {"NONE": 0, "BAD_LENGTH": 1, "OUT_OF_RANGE": 2, "BAD_VERSION": 3, "QUEU
           "NOT_TRACKING": 7,         # plug-ins or cam scale stored while stopped: applied on resume
           "ALREADY_STOPPED": 8,      # stop while already stopping or holding: nothing to do
           "NOT_HOLDING": 9,          # resume before the stop ramp has reached the hold
-          "ALREADY_TRACKING": 10}    # resume while tracking: nothing to do
+          "ALREADY_TRACKING": 10,    # resume while tracking: nothing to do
+          "NO_BAND": 11}             # set_condition outside every operating band: the band in force is kept
 # what the operator reads for each reason (the supervisor's text; one source)
 REASON_TEXT = {"NONE": "", "BAD_LENGTH": "bad length", "OUT_OF_RANGE": "out of range",
                "BAD_VERSION": "protocol version mismatch", "QUEUE_FULL": "command queue full, retry",
@@ -147,7 +148,8 @@ REASON_TEXT = {"NONE": "", "BAD_LENGTH": "bad length", "OUT_OF_RANGE": "out of r
                "NOT_TRACKING": "stopped: takes effect on resume (g)",
                "ALREADY_STOPPED": "already stopped",
                "NOT_HOLDING": "the stop ramp has not reached the hold yet: resume when HOLDING",
-               "ALREADY_TRACKING": "already tracking"}
+               "ALREADY_TRACKING": "already tracking",
+               "NO_BAND": "condition outside every operating band of the suite: band kept"}
 PLUGIN_BITS = {"RC": 1, "FF": 2}
 STATUS_BITS = {"SATURATED": 1, "STOPPING": 2, "HOLDING": 4, "REBASING": 8, "RC_FADING": 16,
                "SWITCHING": 32, "FF_FADING": 64,
@@ -198,6 +200,8 @@ MESSAGES = (
                     Field("cam_scale", "f32", "", "cam scale at the first record"),
                     Field("master_speed_rps", "f32", "rev/s", "master speed at the first record"),
                     Field("first_fault", "u8", "", "FAULT_BITS: the fault that latched first (0: none)",
+                          default=0),
+                    Field("band", "u8", "", "operating band in force (set_condition; 0: the suite's first)",
                           default=0)),
             record=_SAMPLE, max_records=8),
     Message(0x02, "ack", "board", "answer to every command, sent once the tick has applied it",
@@ -241,13 +245,19 @@ MESSAGES = (
             "progress and later ones (the board then ramps, and its preview knows the ramp); above the "
             "build's maximum (scale_rate_per_s): rejected, out of range",
             fields=(Field("rate", "f32", "1/s", "1e-4 .. the build's scale_rate_per_s", lo=1e-4, hi=100.0),)),
+    Message(0x1A, "set_condition", "host", "the operating condition the machine measures: the band whose ranges "
+            "hold it is put in force (in auto mode the selection then picks that band's controller for the "
+            "motion, through the bumpless switch; in manual mode the same range of the new band); outside "
+            "every band: rejected (NO_BAND) and the band in force is kept",
+            fields=(Field("oil_temp_c", "f32", "deg C", "oil temperature sensor", lo=-20.0, hi=120.0),
+                    Field("tool_mass_kg", "f32", "kg", "moving mass with the tool in use", lo=0.01, hi=1e4))),
 )
 # The board's telemetry: the tick captures one sample a record (the record fields plus the frame
 # fields below, which the frame takes from its first sample); the background packs consecutive
 # samples that agree on TLM_BATCH_KEYS into one frame.  hc_sample_t and the copy into the frame are
 # rendered from these (firmware_templates/hc_shared.h.j2, hc_link.c.j2).
 TLM_PER_FRAME = ("first_index", "count", "reserved")     # set by the packer, not by the tick
-TLM_BATCH_KEYS = ("decimation", "first_fault")
+TLM_BATCH_KEYS = ("decimation", "first_fault", "band")
 BY_ID = {m.id: m for m in MESSAGES}
 BY_NAME = {m.name: m for m in MESSAGES}
 LAYOUT_HASH = int.from_bytes(hashlib.sha256(
@@ -406,15 +416,20 @@ def encode_auto_select(seq: int) -> bytes:
     return encode("auto_select", seq)
 
 
+def encode_set_condition(seq: int, oil_temp_c: float, tool_mass_kg: float) -> bytes:
+    return encode("set_condition", seq, oil_temp_c=oil_temp_c, tool_mass_kg=tool_mass_kg)
+
+
 def encode_set_decimation(seq: int, factor: int) -> bytes:
     return encode("set_decimation", seq, factor=factor)
 
 
 def encode_telemetry(seq: int, first_index: int, records: list[dict], decimation: int = 1,
-                     cam_scale: float = 1.0, master_speed_rps: float = 10.0, first_fault: int = 0) -> bytes:
+                     cam_scale: float = 1.0, master_speed_rps: float = 10.0, first_fault: int = 0,
+                     band: int = 0) -> bytes:
     return encode("telemetry", seq, records=records, first_index=first_index, decimation=decimation,
                   reserved=0, cam_scale=cam_scale, master_speed_rps=master_speed_rps,
-                  first_fault=first_fault)
+                  first_fault=first_fault, band=band)
 
 
 # --- streaming decoder ------------------------------------------------------------------------
@@ -606,14 +621,17 @@ def pil_c_model() -> dict:
 def _command_arg(m: Message) -> str | None:
     """Where the board's command parser puts a host message's argument (the C lvalue), '' for none.
 
-    The tick's command queue carries one u8 (`arg`) or one f32 (`farg`); ping's token is answered
-    by the background at once (PONG) and never queued."""
+    The tick's command queue carries one u8 (`arg`) or one f32 (`farg`), or two f32 (`farg`,
+    `farg2`: set_condition); ping's token is answered by the background at once (PONG) and never
+    queued."""
     if m.name == "ping":
         return "*ping_token"
     if not m.fields:
         return ""
     if len(m.fields) == 1 and m.fields[0].type in ("u8", "f32"):
         return "cmd->farg" if m.fields[0].type == "f32" else "cmd->arg"
+    if len(m.fields) == 2 and all(f.type == "f32" for f in m.fields):
+        return "cmd->farg"
     raise ValueError(f"host message {m.name}: the board's command queue carries one u8 or f32 argument, "
                      f"got {', '.join(f.name + ':' + f.type for f in m.fields)}")
 
@@ -630,7 +648,9 @@ def c_model() -> dict:
         "sample": {"frame": [f for f in fields(tlm.fields, tlm.offsets) if f["name"] not in TLM_PER_FRAME],
                    "record": fields(tlm.record, tlm.record_offsets), "batch_keys": list(TLM_BATCH_KEYS)},
         "commands": [{"name": m.name, "arg": _command_arg(m),
-                      "field": m.fields[0].name if m.fields else ""} for m in host],
+                      "field": m.fields[0].name if m.fields else "",
+                      "field2": m.fields[1].name if len(m.fields) == 2 and m.name != "ping" else ""}
+                     for m in host],
         "tlm_max_payload": tlm.fixed_len + tlm.max_records * tlm.record_len,
         # COBS adds one byte per 254 and the leading code byte; delimiters are not stored
         "max_host_frame": longest_host + longest_host // 254 + 1,

@@ -49,7 +49,15 @@ def run_case_task(payload: dict, case: dict) -> dict:
         rig = rig.with_values(**dict(case["values"]))
         tc = TrackingCase(case["controller"], case["scale"], tuple(payload["plugins"]), case["noise_seed"],
                           payload["rpm"], payload["settle_cycles"])
-        res = run_case_c(payload["suite"], tc, rig, payload["cam"], supervision=payload["supervision"])
+        suite = payload["suite"]
+        if payload.get("bands"):              # a banded suite: the rig's condition selects the band
+            band, why = case_band(payload, rig.values)
+            if band is None:
+                row["status"], row["reason"] = "no band", why
+                return row
+            suite = band["suite"]
+        res = run_case_c(suite, tc, rig, payload["cam"], supervision=payload["supervision"],
+                         target=payload.get("target", "host"))
     except Exception as exc:                 # a row, not a lost case (the message is one line)
         row["status"] = f"error: {type(exc).__name__}"
         row["reason"] = " ".join(str(exc).split())[:500]
@@ -74,6 +82,16 @@ def run_case_task(payload: dict, case: dict) -> dict:
     return row
 
 
+def case_band(payload: dict, values: dict):
+    """(band, '') of a drawn rig in a banded suite's payload, as the board selects it from the
+    condition its sensors report (sim.conditions.sensed), or (None, why) outside every band."""
+    from generator.core.suitefile import band_of
+    from sim.conditions import label, sensed
+    cond = sensed(payload["condition_model"], values)
+    band = band_of(payload["bands"], cond)
+    return (band, "") if band is not None else (None, f"condition {label(cond)} is outside every band")
+
+
 @dataclass
 class Inputs:
     suite: dict
@@ -84,7 +102,7 @@ class Inputs:
     manifest: dict
 
 
-def prepare(c: Campaign) -> Inputs:
+def prepare(c: Campaign, target: str = "host") -> Inputs:
     """Load suite, rig and cam; check the controllers; the campaign's identity and manifest."""
     import hashlib
 
@@ -97,19 +115,28 @@ def prepare(c: Campaign) -> Inputs:
     from generator.reference.controllers import BASELINE
 
     suite = load_suite(c.suite)
+    from generator.core.suitefile import band_suite, bands
+    band_list = bands(suite) if suite.get("bands") else []
+    offered = band_list[0]["controllers"] if band_list else suite["controllers"]
     for name in c.controllers:
-        if name not in suite["controllers"]:
+        if name not in offered:
             extra = " (the pure repetitive baseline runs in Python, not on the C engine)" if name == BASELINE else ""
             raise InputError(f"{c.path}: controllers: {name!r} is not in the suite {c.suite} "
-                             f"(it has {', '.join(suite['controllers'])}){extra}")
+                             f"(it has {', '.join(offered)}){extra}")
     rig = load_rig(c.rig)
     cam = load_cam_csv(c.cam, points_per_rev(c.rpm)) if c.cam else None
     cam_digest = (hashlib.sha256(np.ascontiguousarray(cam, float).tobytes()).hexdigest()[:16]
                   if cam is not None else "synthesised")
-    identity = c.identity(str(suite.get("content_hash")), rig.digest(), cam_digest)
+    # the build the cases run: "host" double, or "generic-f32" (the float32 build that ships)
+    identity = c.identity(str(suite.get("content_hash")), rig.digest(),
+                          cam_digest if target == "host" else f"{cam_digest}+{target}")
     payload = {"suite": suite, "rig_path": str(rig.path), "rig_name": rig.name, "rig_values": dict(rig.values),
                "cam": cam, "plugins": list(c.plugins), "rpm": c.rpm, "settle_cycles": c.settle_cycles,
-               "supervision": c.supervision}
+               "supervision": c.supervision, "target": target}
+    if band_list:
+        from sim.conditions import condition_model
+        payload["bands"] = [{**b, "suite": band_suite(suite, b)} for b in band_list]
+        payload["condition_model"] = condition_model(rig)
     manifest = {"schema": "hydracam-campaign-results/1", "identity": identity, "name": c.name,
                 "campaign_file": str(c.path), "suite": str(c.suite), "suite_hash": suite.get("content_hash"),
                 "rig": str(rig.path), "rig_digest": rig.digest(), "cam": str(c.cam) if c.cam else "synthesised",
@@ -126,8 +153,10 @@ def prebuild(inp: Inputs, c: Campaign) -> None:
     machine they share the artefact store's emu entries; workers elsewhere build their own on first
     use)."""
     from sim.emulator import case_library
-    for scale in c.scales:
-        case_library(inp.suite, inp.cam, c.rpm, inp.rig, scale, supervision=c.supervision)
+    target = inp.payload.get("target", "host")
+    for suite in [b["suite"] for b in inp.payload.get("bands", [])] or [inp.suite]:
+        for scale in c.scales:
+            case_library(suite, inp.cam, c.rpm, inp.rig, scale, supervision=c.supervision, target=target)
 
 
 def _case_dict(k: Case) -> dict:
@@ -149,9 +178,9 @@ def _client(scheduler: str | None, workers: int | None):
 
 
 def run_campaign(c: Campaign, out_dir: str | Path, scheduler: str | None = None, workers: int | None = None,
-                 show_progress: bool = True, flush_s: float = 1.0, log=print) -> dict:
+                 show_progress: bool = True, flush_s: float = 1.0, log=print, target: str = "host") -> dict:
     """Run every case not yet in out_dir; returns what this session did (see the keys)."""
-    inp = prepare(c)
+    inp = prepare(c, target)
     store = Store(out_dir, inp.manifest)
     done = store.done()
     todo = [k for k in all_cases(c) if k.index not in done]

@@ -28,6 +28,7 @@ DEFAULT_SPEC = Path(__file__).resolve().parents[2] / "examples" / "campaign-drif
 MEETS_PAPER_SHARE = 0.95
 STABLE_SHARE = 1.0
 PAPER_CONTROLLER = "F"
+TARGET = "generic-f32"      # the build that ships: the float32 firmware a Cortex-M4F runs, bit for bit
 
 # issue 25's table: (label, physical cause, {rig value: factor of the nominal rig's value})
 CORNERS = (
@@ -61,19 +62,38 @@ def in_spec(values: dict, dists, rig) -> bool:
 
 
 def corner_rows(suite: dict, rig, cam, scales, rpm: float, controller: str = PAPER_CONTROLLER,
-                log=print, dists=None) -> list[dict]:
-    """F (all plug-ins, C engine, noise seed 0) on each corner rig at each scale; "in_spec" says
-    whether the corner lies inside the spec's ranges (dists; None: all do)."""
+                log=print, dists=None, target: str = TARGET) -> list[dict]:
+    """F (all plug-ins, C engine of `target`, noise seed 0) on each corner rig at each scale, with
+    its band's F in a banded suite (the corner's condition selects the band, as on the board);
+    "in_spec" says whether the corner lies inside the spec's ranges (dists; None: all do)."""
+    from generator.core.suitefile import band_of, band_suite, bands
+    from sim.conditions import condition_model, label as cond_label, sensed
     from sim.emulator import run_case_c
     from sim.tracking import TrackingCase
 
     rows = []
+    band_list = bands(suite) if suite.get("bands") else []
     for label, cause, change in CORNERS:
         values = {k: rig.values[k] * f for k, f in change.items()}
         inside = dists is None or in_spec(values, dists, rig)
         params = rig.with_values(**values) if values else rig
+        run_suite, band_name, cond = suite, "", {}
+        if band_list:
+            cond = sensed(condition_model(rig), params.values)
+            band = band_of(band_list, cond)
+            band_name = band["name"] if band else ""
+            run_suite = band_suite(suite, band) if band else None
         for scale in scales:
-            res = run_case_c(suite, TrackingCase(controller, float(scale), ("fb", "rc", "ff"), 0, rpm), params, cam)
+            if run_suite is None:
+                rows.append({"row": label, "cause": cause, "change": change, "controller": controller,
+                             "scale": float(scale), "status": "no band",
+                             "reason": f"condition {cond_label(cond)} is outside every band", "band": "",
+                             "max_um": None, "rms_um": None, "size_max_um": None, "size_rms_um": None,
+                             "predicted_rms_um": None, "in_spec": inside})
+                log(f"  corner {label} ({cause}), {controller} x{scale:g}: {describe_row(rows[-1])}")
+                continue
+            res = run_case_c(run_suite, TrackingCase(controller, float(scale), ("fb", "rc", "ff"), 0, rpm), params,
+                             cam, target=target)
             size = res.get("size") or {}
             status = ("fault" if res.get("fault") else "failed" if res.get("failed")
                       else "unstable" if res["unstable"] else "ok")
@@ -82,9 +102,10 @@ def corner_rows(suite: dict, rig, cam, scales, rpm: float, controller: str = PAP
                    "status": status, "reason": res.get("reason") or "",
                    "max_um": m.get("max_um"), "rms_um": m.get("rms_um"),
                    "size_max_um": size.get("size_max_um"), "size_rms_um": size.get("size_rms_um"),
-                   "predicted_rms_um": res.get("predicted_rms_um"), "in_spec": inside}
+                   "predicted_rms_um": res.get("predicted_rms_um"), "in_spec": inside, "band": band_name}
             rows.append(row)
-            log(f"  corner {label} ({cause}), {controller} x{scale:g}: {describe_row(row)}"
+            log(f"  corner {label} ({cause}), {controller}{' of band ' + band_name if band_name else ''} "
+                f"x{scale:g}: {describe_row(row)}"
                 + ("" if inside else " (outside the spec's ranges: reported, not required)"))
     return rows
 
@@ -92,6 +113,8 @@ def corner_rows(suite: dict, rig, cam, scales, rpm: float, controller: str = PAP
 def describe_row(row: dict) -> str:
     if row["status"] == "ok":
         return f"stable, {row['max_um']:.1f} / {row['rms_um']:.2f} um max / RMS"
+    if row["status"] == "no band":
+        return f"no band: {row['reason']}"
     size = "" if row.get("size_rms_um") is None else f" ({row['size_max_um']:.0f} / {row['size_rms_um']:.0f} um max / RMS)"
     return f"{row['status']}: {row['reason']}{size}"
 
@@ -102,6 +125,9 @@ def auto_choice(suite: dict, cam, rpm: float, scales) -> dict:
     from generator.codegen import fwmodel, selection
     from generator.core.cam import CamReference
 
+    if suite.get("bands"):                # every band carries the same ranges: the choice is a range name
+        from generator.core.suitefile import band_suite, bands
+        suite = band_suite(suite, bands(suite)[0])
     names = fwmodel.controller_order(suite["controllers"], "all")
     sel = selection.build_selection(suite["controllers"], names, CamReference(cam, rpm=rpm).samples)
     return {float(s): names[selection.select(sel, -1, float(s))[0]] for s in scales}
@@ -157,9 +183,9 @@ def verify_suite(suite_path, spec_path=None, out_dir=None, samples: int | None =
     if PAPER_CONTROLLER not in c.controllers:
         raise InputError(f"{spec_path}: controllers: a tolerance spec must run {PAPER_CONTROLLER} "
                          f"(the paper's figures are F's), found {list(c.controllers)}")
-    inp = prepare(c)
+    inp = prepare(c, TARGET)
     out = Path(out_dir) if out_dir else suite_path.parent / f"verify-{inp.identity}"
-    info = run_campaign(c, out, scheduler, workers, show_progress=show_progress, log=log)
+    info = run_campaign(c, out, scheduler, workers, show_progress=show_progress, log=log, target=TARGET)
     if info["interrupted"] or info["failed"]:
         from generator.core.errors import NumericalError
         raise NumericalError(f"the tolerance campaign did not complete ({info['failed']} cases given up, "
@@ -171,6 +197,7 @@ def verify_suite(suite_path, spec_path=None, out_dir=None, samples: int | None =
     log(f"corner rigs of issue 25 ({len(CORNERS)} rows x {len(c.scales)} scales, {PAPER_CONTROLLER}):")
     corners = corner_rows(inp.suite, inp.rig, inp.cam, c.scales, c.rpm, log=log, dists=c.dists)
     criteria = judge(summary, corners, auto_choice(inp.suite, inp.cam, c.rpm, c.scales))
+    per_band = band_groups(table, store.manifest, inp) if inp.payload.get("bands") else []
     doc = {"schema": SCHEMA, "suite": str(suite_path), "suite_hash": inp.suite.get("content_hash"),
            "spec": str(spec_path), "campaign_identity": inp.identity, "samples": c.samples, "seed": c.seed,
            "controllers": list(c.controllers), "scales": list(c.scales), "results": str(out),
@@ -178,13 +205,58 @@ def verify_suite(suite_path, spec_path=None, out_dir=None, samples: int | None =
            "groups": [{k: g[k] for k in ("controller", "scale", "n", "status", "stable_fraction",
                                          "meets_paper_fraction", "paper_target_um", "worst", "percentiles_um")}
                       for g in summary["groups"]],
-           "corners": corners, "criteria": criteria, "passed": all(x["holds"] for x in criteria)}
+           "corners": corners, "criteria": criteria, "passed": all(x["holds"] for x in criteria),
+           "target": TARGET, "bands": per_band}
     path = verification_path(suite_path)
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
     tmp.replace(path)
     doc["path"] = str(path)
     return doc
+
+
+def band_groups(table, manifest: dict, inp) -> list[dict]:
+    """Per band of a banded suite: its ranges, the rigs the condition put in it, and the
+    campaign's groups (controller x scale) over those rigs; rigs outside every band last."""
+    import numpy as np
+
+    from .runner import case_band
+    from .summary import summarize
+    params = manifest["parameters"]
+    cols = {p: table.column(p).to_pylist() for p in params}
+    names = []
+    for i in range(table.num_rows):
+        values = {**inp.rig.values, **{p: cols[p][i] for p in params}}
+        band, _ = case_band(inp.payload, values)
+        names.append(band["name"] if band else "")
+    names = np.array(names, dtype=object)
+    out = []
+    for b in inp.payload["bands"] + [{"name": "", "ranges": {}}]:
+        idx = np.flatnonzero(names == b["name"])
+        if not idx.size:
+            continue
+        sub = summarize(table.take(idx), manifest)
+        out.append({"band": b["name"] or "(outside every band)", "ranges": b["ranges"],
+                    "n_cases": int(idx.size),
+                    "groups": [{k: g[k] for k in ("controller", "scale", "n", "stable_fraction",
+                                                  "meets_paper_fraction", "percentiles_um")}
+                               for g in sub["groups"]]})
+    return out
+
+
+def format_bands(doc: dict) -> list[str]:
+    """Lines of the per-band table of a verification (empty for a one-band suite)."""
+    lines = []
+    for b in doc.get("bands") or []:
+        rng = ", ".join(f"{k} {lo:g}-{hi:g}" for k, (lo, hi) in b["ranges"].items())
+        cells = []
+        for g in b["groups"]:
+            st = "-" if g["stable_fraction"] is None else f"{g['stable_fraction']:.0%}"
+            mp = ("" if g["controller"] != PAPER_CONTROLLER or g["scale"] != 1.0 or g["meets_paper_fraction"] is None
+                  else f", meets the paper {g['meets_paper_fraction']:.0%}")
+            cells.append(f"{g['controller']} x{g['scale']:g} stable {st} of {g['n']}{mp}")
+        lines.append(f"  band {b['band']}{' (' + rng + ')' if rng else ''}: " + "; ".join(cells))
+    return lines
 
 
 def load_verification(path, suite: dict) -> dict:
