@@ -128,6 +128,10 @@ def _board_text(s, suite_hash: str | None) -> Text:
     t.append("selection   ")
     t.append("AUTO" if b.select else "manual", style="bold green" if b.select else "")
     t.append(f"  {select_text(b.select)}\n" if b.select else "  (u: automatic)\n")
+    if names and b.band is not None and any(n[-1:].isdigit() for n in names):
+        # a banded board (names "F0", "A1": range and band): the band set_condition put in force
+        t.append(f"band        {b.band} (its controllers: "
+                 f"{', '.join(n for n in names if n[1:] == str(b.band)) or '?'})\n", style="bold")
     rc = "ON" if b.plugins & protocol.PLUGIN_BITS["RC"] else "off"
     ff = "ON" if b.plugins & protocol.PLUGIN_BITS["FF"] else "off"
     t.append(f"repetitive  {rc:3}   feedforward {ff}\n")

@@ -64,6 +64,7 @@ class BoardInfo:
     select: int = 0                      # protocol.SELECT_REASON: 0 manual, else auto and why
     cam_scale: float | None = None
     master_speed_rps: float | None = None
+    band: int | None = None          # operating band in force (telemetry `band`; set_condition)
     decimation: int = 1
     sample_index: int | None = None
     n_controllers: int | None = None     # from PONG
@@ -207,6 +208,7 @@ class TelemetryState:
                 self._next_index = first + n * dec
                 b.cam_scale, b.master_speed_rps, b.decimation = v["cam_scale"], v["master_speed_rps"], dec
                 b.first_fault = v.get("first_fault", 0)
+                b.band = v.get("band", 0)
                 b.sample_index = self._next_index - dec
                 self._last_seen = b.sample_index
             if b.sample_index is not None:

@@ -27,7 +27,7 @@ TIERS = {
     "unit": """allowable_amplitude architecture cam campaign_spec fitting frf_files frf_std_err hinf
         metrics metrics_long nominal pil_protocol protocol records repetitive rig_air rig_params
         rig_physics rig_eval steady store supervisor_bulk_decode supervisor_decoder supervisor_desk
-        verdicts zpetc firmware_build firmware_host firmware_select firmware_switch firmware_scale_ff
+        verdicts zpetc bands firmware_build firmware_host firmware_select firmware_switch firmware_scale_ff
         firmware_scale_rate firmware_perf firmware_safety cli_errors bad_inputs cam_checks conditions
         docs_render rig_integrator rc_sections""",
     "integration": """emulator_batch emulator_realtime fault_injection_rig firmware_switch_rig firmware_fuzz
