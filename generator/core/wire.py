@@ -196,12 +196,11 @@ MESSAGES = (
             fields=(Field("first_index", "u32", "samples", "sample index of the first record"),
                     Field("count", "u8", "", "records in this frame"),
                     Field("decimation", "u8", "", "ticks between records"),
-                    Field("reserved", "u16"),
+                    Field("band", "u8", "", "operating band in force (set_condition; 0: the suite's first)"),
+                    Field("reserved", "u8"),
                     Field("cam_scale", "f32", "", "cam scale at the first record"),
                     Field("master_speed_rps", "f32", "rev/s", "master speed at the first record"),
                     Field("first_fault", "u8", "", "FAULT_BITS: the fault that latched first (0: none)",
-                          default=0),
-                    Field("band", "u8", "", "operating band in force (set_condition; 0: the suite's first)",
                           default=0)),
             record=_SAMPLE, max_records=8),
     Message(0x02, "ack", "board", "answer to every command, sent once the tick has applied it",
@@ -663,4 +662,5 @@ def c_model() -> dict:
         "fault_bits": FAULT_BITS, "state": STATE, "select_reason": SELECT_REASON, "names_len": NAMES_LEN,
         "char_types": sorted({f.type for m in MESSAGES if m.sender == "board" for f in m.fields
                               if f.type.startswith("c")}),
+        "board_types": sorted({f.type for m in MESSAGES if m.sender == "board" for f in (*m.fields, *m.record)}),
     }
