@@ -219,3 +219,17 @@ def test_set_condition_selects_the_band_then_the_motion(fw_lib):
             for j in range(len(f.records)):
                 got[f.values["first_index"] + j * f.values["decimation"]] = f.values["band"]
     assert len(got) == 11000 and all(got[i] == int(b[i]) for i in range(11000))
+
+
+def test_a_rig_outside_every_band_is_a_row_not_a_run(tmp_path):
+    from sim.campaign.runner import run_case_task
+    s = _banded(tmp_path)
+    payload = {"suite": s, "rig_path": "x.toml", "rig_name": "x", "rig_values": {"hydraulics_beta": 0.8e9,
+                                                                                "actuator_mass": 9.5},
+               "cam": None, "plugins": ["fb"], "rpm": 600, "settle_cycles": 5, "supervision": "reference",
+               "bands": [{**b, "suite": band_suite(s, b)} for b in s["bands"]],
+               "condition_model": {"t_ref": 40.0, "beta_temp_coeff": -0.0125, "beta_ref": 0.8e9}}
+    case = {"index": 0, "sample": 0, "controller": "F", "scale": 1.0, "noise_seed": 0,
+            "values": [("hydraulics_beta", 0.5e9)]}           # 0.5 GPa: oil at 70 C, beyond the warm band
+    row = run_case_task(payload, case)
+    assert row["status"] == "no band" and "oil_temp_c=70" in row["reason"] and "outside every band" in row["reason"]

@@ -42,3 +42,46 @@ def test_corners_and_verdict(verified, default_suite_file, tmp_path):
     rc = cli.main(["generate", "--suite", str(default_suite_file), "--target", "host", "--controllers", "F",
                    "--out", str(tmp_path / "fw")])
     assert rc == (0 if doc["passed"] else 2)
+
+
+@pytest.fixture(scope="module")
+def banded_verified(default_suite, tmp_path_factory):
+    """A two-band suite made of the store's default design (its A and F in each band: the
+    machinery, not the physics) verified on 3 rigs of the drift spec: each rig runs its band's."""
+    from generator.core.suitefile import write_suite
+    from generator.design.bands import assemble
+    out = tmp_path_factory.mktemp("verify-bands")
+    one = {**default_suite, "controllers": {k: default_suite["controllers"][k] for k in ("A", "F")}}
+    spec = {"path": out / "bands.toml", "ranges": ["A", "F"],
+            "bands": [{"name": "cold", "ranges": {"oil_temp_c": [20.0, 40.0], "mass_kg": [8.0, 11.0]},
+                       "frf": [out / "a.csv"], "designed_at": []},
+                      {"name": "warm", "ranges": {"oil_temp_c": [40.0, 60.0], "mass_kg": [8.0, 11.0]},
+                       "frf": [out / "b.csv"], "designed_at": []}]}
+    write_suite(assemble(spec, [one, one]), out / "suite.json")
+    doc = verify.verify_suite(out / "suite.json", samples=3, out_dir=out / "campaign", workers=1,
+                              show_progress=False, log=lambda *a: None)
+    return doc, out
+
+
+def test_banded_verify_runs_each_rig_with_its_band(banded_verified):
+    import pyarrow.parquet as pq
+
+    from generator.core.suitefile import band_of, load_suite
+    from sim.conditions import condition_model, sensed
+    from sim.rigparams import load_rig
+    doc, out = banded_verified
+    assert doc["target"] == "generic-f32"
+    suite = load_suite(out / "suite.json")
+    model = condition_model(load_rig())
+    rows = pq.read_table(out / "campaign" / "results.parquet").to_pylist()
+    want = {}
+    for r in rows:
+        cond = sensed(model, {"hydraulics_beta": r["hydraulics_beta"], "actuator_mass": r["actuator_mass"]})
+        want[r["case"]] = band_of(suite["bands"], cond)["name"]
+        assert r["status"] != "no band"
+    per = {b["band"]: b["n_cases"] for b in doc["bands"]}
+    assert sum(per.values()) == len(rows) == 12
+    assert per == {n: list(want.values()).count(n) for n in set(want.values())}
+    for c in doc["corners"]:                    # the corner's condition picks its band
+        beta = 0.8e9 * c["change"].get("hydraulics_beta", 1.0)
+        assert c["band"] == ("cold" if beta > 0.8e9 else "warm" if beta < 0.8e9 else "cold")
