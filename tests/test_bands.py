@@ -87,6 +87,11 @@ def test_band_spec_is_checked(tmp_path):
     (tmp_path / "s.toml").write_text(good)
     spec = load_band_spec(tmp_path / "s.toml")
     assert spec["bands"][0]["ranges"] == {"oil_temp_c": [20.0, 30.0]} and spec["ranges"] == ["A", "F"]
+    (tmp_path / "s2.toml").write_text(good + '[band.frf_by_range]\nA = ["y.csv", "z.csv"]\n')
+    assert [p.name for p in load_band_spec(tmp_path / "s2.toml")["bands"][0]["frf_by_range"]["A"]] == ["y.csv", "z.csv"]
+    (tmp_path / "s3.toml").write_text(good + '[band.frf_by_range]\nC = ["y.csv"]\n')
+    with pytest.raises(InputError, match="frf_by_range"):
+        load_band_spec(tmp_path / "s3.toml")
     for bad, words in ((good.replace("= [20, 30]", "= [30, 20]"), "low <= high"),
                        (good.replace("oil_temp_c=25", "oil_temp_c=35"), "outside the band"),
                        (good.replace('"A", "F"', '"A", "Z"'), "ranges"),

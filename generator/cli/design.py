@@ -75,7 +75,9 @@ def run_bands(args) -> int:
     for b in doc["bands"]:
         f = doc["controllers"][b["controllers"][spec["ranges"][-1]]]
         rng = ", ".join(f"{k} {lo:g}-{hi:g}" for k, (lo, hi) in b["ranges"].items())
-        print(f"band {b['name']} ({rng}): {spec['ranges'][-1]} 1/tau {f['break_frequency_rad_s']:.4g} rad/s, "
-              f"repetitive Q {f['plugins']['rc'].get('q_name', '')}, k_r {f['plugins']['rc']['k_r']:g}")
+        brk = ", ".join(f"{r} 1/tau {doc['controllers'][k]['break_frequency_rad_s']:.4g} rad/s"
+                        for r, k in sorted(b["controllers"].items()))
+        print(f"band {b['name']} ({rng}): {brk}; {spec['ranges'][-1]} repetitive Q "
+              f"{f['plugins']['rc'].get('q_name', '')}")
     print(f"{len(doc['bands'])} bands x {len(spec['ranges'])} ranges; banded suite written to {args.out}")
     return 0

@@ -16,6 +16,8 @@ The band spec (TOML, schema "hydracam-bands/1"; examples/bands-drift.toml):
     mass_kg = [8.075, 9.025]             # out is not bounded
     frf = ["frf/t25-m855.csv"]           # this band's sweeps (relative to the spec file)
     designed_at = ["oil_temp_c=25,mass_kg=8.55"]   # the condition of each sweep, as measured
+    [band.frf_by_range]                  # optional: a range designed from other sweeps, e.g.
+    A = ["frf/t20-m808.csv", "frf/t28-m903.csv"]   # A over the band's stiffest and softest corners
 
 `build_banded_suite` designs each band's ranges from its own FRF family (generator.design.suite
 build_suite: one store entry per band, so a band designed before is reused) and assembles the
@@ -77,7 +79,7 @@ def load_band_spec(path) -> dict:
         where = f"{path}: band[{i}]"
         if not isinstance(b, dict):
             raise InputError(f"{where}: must be a table")
-        extra = sorted(set(b) - {"name", "frf", "designed_at", *BAND_KEYS})
+        extra = sorted(set(b) - {"name", "frf", "designed_at", "frf_by_range", *BAND_KEYS})
         if extra:
             raise InputError(f"{where}: unknown key(s) {', '.join(extra)} (expected name, frf, designed_at, "
                              f"{', '.join(BAND_KEYS)})")
@@ -106,8 +108,13 @@ def load_band_spec(path) -> dict:
                 if key in cond and not lo <= cond[key] <= hi:
                     raise InputError(f"{where} ({name}): a sweep at {key} = {cond[key]:g} lies outside the "
                                      f"band's [{lo:g}, {hi:g}]")
+        by = b.get("frf_by_range", {})
+        if (not isinstance(by, dict) or any(r not in names for r in by)
+                or any(not isinstance(v, list) or not v or not all(isinstance(f, str) for f in v) for v in by.values())):
+            raise InputError(f"{where} ({name}): frf_by_range maps ranges of `ranges` to non-empty lists of FRF files")
         bands.append({"name": name, "ranges": ranges, "frf": [(path.parent / f) for f in frf],
-                      "designed_at": [str(t) for t in at]})
+                      "designed_at": [str(t) for t in at],
+                      "frf_by_range": {r: [(path.parent / f) for f in v] for r, v in by.items()}})
     return {"path": path, "ranges": list(names), "bands": bands}
 
 
@@ -124,7 +131,10 @@ def assemble(spec: dict, band_suites: list[dict]) -> dict:
             keys[rng] = f"{b['name']}/{rng}"
             controllers[keys[rng]] = s["controllers"][rng]
         bands.append({"name": b["name"], "ranges": b["ranges"], "controllers": keys,
-                      "frf": [p.name for p in b["frf"]], "designed_at": b["designed_at"]})
+                      "frf": [p.name for p in b["frf"]], "designed_at": b["designed_at"],
+                      **({"note": "; ".join(f"{r} from {', '.join(p.name for p in v)}"
+                                            for r, v in b["frf_by_range"].items())}
+                         if b.get("frf_by_range") else {})})
         timing[b["name"]] = s.get("timing")
     return {
         "schema": SCHEMA_BANDS,
@@ -147,7 +157,13 @@ def build_banded_suite(spec: dict, read_frf, *, seed: int = 0, log=print) -> dic
         rng = ", ".join(f"{k} {lo:g}-{hi:g}" for k, (lo, hi) in b["ranges"].items()) or "unbounded"
         log(f"band {i + 1}/{len(spec['bands'])} {b['name']} ({rng}): ranges {','.join(spec['ranges'])} "
             f"from {', '.join(p.name for p in b['frf'])}")
-        frfs = [read_frf(p) for p in b["frf"]]
-        frf = frfs[0] if len(frfs) == 1 else family(frfs, [p.stem for p in b["frf"]])
-        suites.append(build_suite(frf, names=tuple(spec["ranges"]), seed=seed))
+        def one(paths, names):
+            frfs = [read_frf(p) for p in paths]
+            frf = frfs[0] if len(frfs) == 1 else family(frfs, [p.stem for p in paths])
+            return build_suite(frf, names=tuple(names), seed=seed)
+        s = one(b["frf"], spec["ranges"])
+        for rng, paths in b.get("frf_by_range", {}).items():     # a range from its own sweeps
+            log(f"  band {b['name']}: {rng} from {', '.join(p.name for p in paths)}")
+            s = {**s, "controllers": {**s["controllers"], rng: one(paths, [rng])["controllers"][rng]}}
+        suites.append(s)
     return assemble(spec, suites)
