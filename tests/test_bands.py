@@ -238,3 +238,16 @@ def test_a_rig_outside_every_band_is_a_row_not_a_run(tmp_path):
             "values": [("hydraulics_beta", 0.5e9)]}           # 0.5 GPa: oil at 70 C, beyond the warm band
     row = run_case_task(payload, case)
     assert row["status"] == "no band" and "oil_temp_c=70" in row["reason"] and "outside every band" in row["reason"]
+
+
+def test_supervisor_shows_the_band_of_a_banded_board():
+    from types import SimpleNamespace
+
+    from supervisor.panels import board_text
+    from supervisor.state import BoardInfo
+    b = BoardInfo()
+    b.controller, b.controller_names, b.band, b.n_controllers = 3, ["A0", "F0", "A1", "F1"], 1, 4
+    text = board_text(SimpleNamespace(board=b, fault=None), None).plain
+    assert "band        1 (its controllers: A1, F1)" in text
+    b.controller_names = ["A", "F"]                  # a one-band board: no band line
+    assert "band  " not in board_text(SimpleNamespace(board=b, fault=None), None).plain
