@@ -17,7 +17,13 @@ CONTROLLER_LETTERS = "ABCDEF"        # the keys a-f (the paper's six designs)
 def controller_names(board: BoardInfo) -> list[str] | None:
     """Names of the board's controllers in firmware order (index 0 first), or None before its
     first PONG: the board tells them (PONG `names`); the supervisor never guesses a mapping."""
-    return list(board.controller_names) if board.controller_names else None
+    if not board.controller_names:
+        return None
+    names = list(board.controller_names)
+    n = board.n_controllers
+    if n and len(names) < n and n % len(names) == 0:     # a banded board: one band's ranges, "F1" = F of band 1
+        return [f"{r}{b}" for b in range(n // len(names)) for r in names]
+    return names
 
 
 def link_refusal(link: LinkInfo) -> str | None:

@@ -116,6 +116,7 @@ def _model(tmp_path):
 def test_banded_model_orders_band_by_band(tmp_path):
     m = _model(tmp_path)
     assert [c["name"] for c in m["controllers"]] == ["A0", "F0", "A1", "F1"]
+    assert m["pong_names"] == "A,F"                  # PONG: one band's ranges (NAMES_LEN stays 32)
     assert [(b["name"], b["controllers"]) for b in m["bands"]] == [("cold", [0, 1]), ("warm", [2, 3])]
     assert [(r["index"], r.get("band", 0)) for r in m["selection"]["table"]] == [(0, 0), (1, 0), (2, 1), (3, 1)]
     s = _banded(tmp_path)
@@ -246,8 +247,9 @@ def test_supervisor_shows_the_band_of_a_banded_board():
     from supervisor.panels import board_text
     from supervisor.state import BoardInfo
     b = BoardInfo()
-    b.controller, b.controller_names, b.band, b.n_controllers = 3, ["A0", "F0", "A1", "F1"], 1, 4
+    b.controller, b.controller_names, b.band, b.n_controllers = 3, ["A", "F"], 1, 4   # PONG: one band's ranges
     text = board_text(SimpleNamespace(board=b, fault=None), None).plain
     assert "band        1 (its controllers: A1, F1)" in text
-    b.controller_names = ["A", "F"]                  # a one-band board: no band line
+    assert "controller  F1" in text
+    b.n_controllers = 2                              # a one-band board: no band line
     assert "band  " not in board_text(SimpleNamespace(board=b, fault=None), None).plain

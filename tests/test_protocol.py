@@ -170,6 +170,6 @@ def test_field_ranges_are_exposed_to_c():
 def test_controller_names_fit_the_pong_or_are_refused():
     assert pr.encode_names("ABCDEFGHIJKLMNOP") == b"A,B,C,D,E,F,G,H,I,J,K,L,M,N,O,P"    # 16 letters: 31 bytes
     assert pr.decode_names(pr.encode_names(["F", "A"]) + b"\0" * 10) == ["F", "A"]
-    for bad in (["A,B"], [""], ["\u00c4"], ["LONGNAME"] * 15):      # 15 x 9 - 1 > NAMES_LEN - 1
+    for bad in (["A,B"], [""], ["\u00c4"], ["LONGNAME"] * 4):
         with pytest.raises(ValueError):
             pr.encode_names(bad)

@@ -139,7 +139,7 @@ def build_firmware_model(suite: dict, controllers: list[str], cam_table_m: np.nd
     if len(controllers) > MAX_CONTROLLERS:
         raise InputError(f"at most {MAX_CONTROLLERS} controllers can be generated, {len(controllers)} asked")
     try:
-        protocol.encode_names(board or controllers)          # the board reports them in PONG
+        protocol.encode_names(pong_names(board) if board else controllers)   # the board reports them in PONG
     except ValueError as exc:
         raise InputError(str(exc)) from None
     cam = np.asarray(cam_table_m, float)
@@ -162,11 +162,23 @@ def build_firmware_model(suite: dict, controllers: list[str], cam_table_m: np.nd
     }
     if bands:
         model["bands"] = bands
+        model["pong_names"] = ",".join(pong_names(board))
     record(model)
     return model
 
 
-MAX_CONTROLLERS = 32     # the board's names (PONG, wire.NAMES_LEN) and the controller index (u8)
+MAX_CONTROLLERS = 32     # controllers a board carries (a banded board: bands x ranges)
+
+
+def pong_names(board: list[str]) -> list[str]:
+    """What a banded board reports in PONG `names`: one band's range names (its board names are
+    range and band index, "F1"; supervisor.safety.controller_names expands them again)."""
+    out = []
+    for n in board:
+        if n[0] in out:
+            break
+        out.append(n[0])
+    return out
 
 
 def _bands(suite: dict, controllers: list[str]):

@@ -226,6 +226,7 @@ class FirmwareModel(_Record):
     controllers: list[FwController]
     selection: FwSelection | None = None
     bands: list[FwBand] | None = None
+    pong_names: str = ""         # a banded board's PONG names: one band's ranges ("A,F")
 
 
 def check(doc, record_type, where: str):

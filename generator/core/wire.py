@@ -46,7 +46,9 @@ CRC_LEN = 2
 MAX_PAYLOAD = 255
 MAX_FRAME = 2 + HEADER_LEN + MAX_PAYLOAD + CRC_LEN + (HEADER_LEN + MAX_PAYLOAD + CRC_LEN) // 254 + 1
 
-NAMES_LEN = 128                 # bytes of PONG's `names` (c32): 32 names such as "F12" (a banded board) fit
+NAMES_LEN = 32                  # bytes of PONG's `names` (c32): 16 one-letter names and their commas fit
+# (a banded board reports one band's range names, "A,F": controller i is range names[i % R] of band
+# i // R, R = len(names), n_controllers = bands x R; supervisor.safety.controller_names expands it)
 _FMT = {"u8": "B", "u16": "H", "u32": "I", "i32": "i", "f32": "f", "c32": f"{NAMES_LEN}s"}
 _CTYPE = {"u8": "uint8_t", "u16": "uint16_t", "u32": "uint32_t", "i32": "int32_t", "f32": "float",
           "c32": "char"}
