@@ -253,3 +253,13 @@ def test_supervisor_shows_the_band_of_a_banded_board():
     assert "controller  F1" in text
     b.n_controllers = 2                              # a one-band board: no band line
     assert "band  " not in board_text(SimpleNamespace(board=b, fault=None), None).plain
+
+
+def test_design_cli_band_errors_are_one_line(tmp_path, capsys):
+    from generator import cli
+    assert cli.main(["design", "--out", str(tmp_path / "s.json")]) == 2
+    (tmp_path / "b.toml").write_text('schema = "hydracam-bands/0"\n')
+    assert cli.main(["design", "--bands", str(tmp_path / "b.toml"), "--out", str(tmp_path / "s.json")]) == 2
+    assert cli.main(["design", "--bands", str(tmp_path / "b.toml"), "--frf", "x.csv"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and "--frf FILE" in err[0] and "hydracam-bands/1" in err[1] and "give no --frf" in err[2]
