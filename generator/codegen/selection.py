@@ -18,8 +18,8 @@ validation results:
   largest;  hysteresis: a switch down happens only once a (1 + margin) < top (1 - hysteresis) of
   the smaller range, so a scale hovering at a boundary does not chatter.
 
-* the motion at master speed ratio rho = (speed / the cam table's design speed, one table
-  revolution per N ticks) demands velocity ~ rho and acceleration ~ rho^2 of the same excursion:
+* the motion at master speed ratio rho = (speed / the design speed, one revolution in the
+  repetitive period of N ticks) demands velocity ~ rho and acceleration ~ rho^2 of the same excursion:
   the amplitude it is compared with is a max(rho, rho^2), so a faster master moves to a larger
   range (issue 29, item 5).  rho = 1 (the design speed: 600 r/min for N = 200) multiplies by 1
   exactly: the choice there is what the scale alone gives.  rho = 0 (master not moving, or the

@@ -215,8 +215,15 @@ class FwBand(_Record):
     mass_kg: Range | None = None
 
 
+class FwMaster(_Record):
+    """The master speed range a build serves (generator.core.master) and its memory interpolator."""
+    rpm_min: float
+    rpm_max: float
+    interp: int = 4
+
+
 class FirmwareModel(_Record):
-    """The flat model the templates render (schema hydracam-fwmodel/2, generator.codegen.fwmodel)."""
+    """The flat model the templates render (schema hydracam-fwmodel/3, generator.codegen.fwmodel)."""
     schema: str
     suite_hash: str
     generator_version: str
@@ -225,6 +232,7 @@ class FirmwareModel(_Record):
     u_limit_m: float
     controllers: list[FwController]
     selection: FwSelection | None = None
+    master: FwMaster | None = None
     bands: list[FwBand] | None = None
     pong_names: str = ""         # a banded board's PONG names: one band's ranges ("A,F")
 
