@@ -419,9 +419,11 @@ ripple of the table's pitch that cost 550 r/min 0.8 um RMS (docs/camming.md)."""
 
 
 def master_model(suite: dict, cam_profile_m, master, rig_params, scale: float = 1.0, names=None,
-                 supervision: str = "reference", interp: int | None = None) -> tuple[dict, dict, np.ndarray]:
+                 supervision: str = "reference", interp: int | None = None,
+                 alt_profiles_m=()) -> tuple[dict, dict, np.ndarray]:
     """(firmware model, batch configuration, cam table) for a run with a master profile on the
-    dense table (any engine that runs the generated firmware: this emulator, PIL)."""
+    dense table (any engine that runs the generated firmware: this emulator, PIL).  alt_profiles_m:
+    further cam profiles, resampled the same way, as the board's select_cam tables 1, 2, ..."""
     from generator.codegen.fwmodel import MEMORY_INTERP, build_firmware_model
     from generator.core.cam import fourier_resample, synth_cam
     from generator.core.master import ticks_per_rev
@@ -430,23 +432,27 @@ def master_model(suite: dict, cam_profile_m, master, rig_params, scale: float = 
     n_int = int(round(ticks_per_rev(master.rpm0)))
     model = build_firmware_model(_suite_for_n(suite, n_int), controller_names(suite, names), table,
                                  suite_hash=str(suite.get("content_hash", "unhashed")), n_per_rev=n_int,
-                                 interp=MEMORY_INTERP if interp is None else int(interp))
+                                 interp=MEMORY_INTERP if interp is None else int(interp),
+                                 cam_alt_m=[fourier_resample(np.asarray(a, float), DENSE_TABLE_N)
+                                            for a in alt_profiles_m])
     cfg = batch_config_supervised(rig_params.values["encoder_resolution"], table.size, scale, supervision)
     return model, cfg, table
 
 
 def master_library(suite: dict, cam_profile_m, master, rig_params, scale: float = 1.0, names=None,
-                   supervision: str = "reference", interp: int | None = None, target: str = "host"):
+                   supervision: str = "reference", interp: int | None = None, target: str = "host",
+                   alt_profiles_m=()):
     """(library, model, table) for a run with this master profile (generator.core.master): the
     per-speed table of case_library when the master is a constant whose revolution is a whole
     number of ticks (one table point a tick, as the paper's runs), else the dense table."""
     from generator.core.master import ticks_per_rev
     n_nom = ticks_per_rev(master.rpm0)
-    if master.is_constant and abs(n_nom - round(n_nom)) < 1e-9 and interp is None:
+    if master.is_constant and abs(n_nom - round(n_nom)) < 1e-9 and interp is None and not len(alt_profiles_m):
         lib, model = case_library(suite, cam_profile_m, master.rpm0, rig_params, scale, names=names,
                                   supervision=supervision, target=target)
         return lib, model, np.asarray(model["cam"]["table_m"])
-    model, cfg, table = master_model(suite, cam_profile_m, master, rig_params, scale, names, supervision, interp)
+    model, cfg, table = master_model(suite, cam_profile_m, master, rig_params, scale, names, supervision, interp,
+                                     alt_profiles_m)
     return build_library(model, cfg, target=target), model, table
 
 
@@ -464,7 +470,7 @@ class MasterRun:
 
     def __init__(self, suite: dict, case, master, rig_params=None, cam_profile_m=None,
                  supervision: str = "reference", interp: int | None = None, m_per_rev: int | None = None,
-                 target: str = "host"):
+                 target: str = "host", alt_profiles_m=()):
         from generator.core.master import ticks_per_rev
 
         from .rigparams import load_rig
@@ -472,7 +478,8 @@ class MasterRun:
         plugins = firmware_case_plugins(suite, case)
         self.master = master
         lib, self.model, self.table = master_library(suite, cam_profile_m, master, self.params, case.scale,
-                                                     supervision=supervision, interp=interp, target=target)
+                                                     supervision=supervision, interp=interp, target=target,
+                                                     alt_profiles_m=alt_profiles_m)
         self.cpr = MASTER_COUNTS_PER_TICK * self.table.size
         self.emu = Emulator(lib, self.params, seed=case.seed, n_per_rev=self.table.size)
         self._check = configure(self.emu, self.emu.controller_names().index(case.controller), plugins)

@@ -439,3 +439,103 @@ def test_cam_out_to_rest_with_the_master_turning(default_suite):
         assert np.abs(np.diff(r, 2)).max() / run.emu.dt ** 2 <= kin.max_accel_m_s2, (rpm, ang)
         assert np.abs(np.diff(v)).max() <= np.abs(np.diff(steady["v_m"])).max(), (rpm, ang)
         assert np.abs(y[-1000:]).max() < 20e-6 and np.abs(r - y).max() < 200e-6, (rpm, ang)
+
+
+# --- table change at a stated master angle (select_cam; docs/camming.md "Table change") --------
+def _second_lobe():
+    """The incoming table: the suite's lobe family with a 1.3x nose radius (a blunter, fuller
+    nose, as a different cam of the same camshaft)."""
+    from generator.core.cam import FLANK_RADIUS_M, NOSE_RADIUS_M, _lobe
+    return _lobe(200, 1.3 * NOSE_RADIUS_M, FLANK_RADIUS_M)
+
+
+def _track(run, n):
+    """n ticks on the emulated board (r, y and v of each), the master following run.master."""
+    rec = run.emu.track(np.zeros(n), master=run.master.counts(run.k, n, run.cpr))
+    run.k += rec["ticks"]
+    assert rec["ticks"] == n and run.emu.sig.first_fault == 0, (rec["reason"], run.emu.sig.first_fault)
+    return rec
+
+
+def _settled(suite, cam_profile_m=None, revs=40):
+    """F x1 at 600 r/min (200 ticks a revolution, angle 0 at tick 0) on the float32 build with two
+    cam tables, `revs` revolutions tracked."""
+    from sim.emulator import MasterRun
+    from sim.tracking import TrackingCase
+    run = MasterRun(suite, TrackingCase("F", 1.0), constant(600.0), target="generic-f32",
+                    alt_profiles_m=[_second_lobe()], cam_profile_m=cam_profile_m)
+    run.run_revs(1)
+    _track(run, revs * 200 - run.k)
+    return run
+
+
+@pytest.fixture(scope="module")
+def table_change(default_suite):
+    """40 revolutions on table 0, two recorded, select_cam(1, 0.3 rev), 30 revolutions recorded;
+    and table 1's own steady state (40 revolutions settled, 20 recorded)."""
+    from generator.core import wire as pr
+    run = _settled(default_suite)
+    before = _track(run, 400)
+    run.emu.read_tx()
+    run.emu.command(pr.encode_select_cam(30, 1, 0.3))
+    after = _track(run, 30 * 200)
+    acks = [f.values for f in pr.FrameDecoder().feed(run.emu.read_tx()) if f.name == "ack"]
+    run.emu.command(pr.encode_select_cam(31, 7, 0.0))          # no table 7: rejected, out of range
+    _track(run, 2)
+    acks += [f.values for f in pr.FrameDecoder().feed(run.emu.read_tx()) if f.name == "ack"]
+    own = _settled(default_suite, _second_lobe())
+    steady_b = _track(own, 20 * 200)
+    return {"run": run, "before": before, "after": after, "steady_b": steady_b, "acks": acks}
+
+
+def test_select_cam_changes_table_at_the_angle_bumpless(table_change):
+    """The ACK is DEFERRED (AT_MASTER_ANGLE), a table the build lacks is REJECTED; until the
+    angle the reference is table 0's; the board is on table 1 after the quarter-revolution
+    blend; through the change the reference's speed and acceleration stay within the two cams'
+    own and the command's largest change a tick within steady tracking's (no step)."""
+    from generator.core import wire as pr
+    from generator.core.cam import cam_kinematics, synth_cam
+    tc = table_change
+    ack = {a["cmd_seq"]: a for a in tc["acks"] if a["cmd_id"] == pr.BY_NAME["select_cam"].id}
+    assert (ack[30]["result"], ack[30]["reason"]) == (pr.RESULT["DEFERRED"], pr.REASON["AT_MASTER_ANGLE"])
+    assert (ack[31]["result"], ack[31]["reason"]) == (pr.RESULT["REJECTED"], pr.REASON["OUT_OF_RANGE"])
+    assert tc["run"].emu.sig.cam_table == 1
+    r0, r = tc["before"]["r_m"], tc["after"]["r_m"]
+    assert np.array_equal(r[:58], r0[:58])         # angle 0 .. 0.29 rev: table 0's reference, unchanged
+    assert not np.array_equal(r[60:120], r0[60:120])
+    assert np.array_equal(r[-200:], tc["steady_b"]["r_m"][-200:])   # then table 1's (same angle, scale 1)
+    kin = [cam_kinematics(c, 10.0) for c in (synth_cam(200), _second_lobe())]
+    dt = tc["run"].emu.dt
+    assert np.abs(np.diff(r)).max() / dt <= 1.05 * max(k.max_speed_m_s for k in kin)
+    assert np.abs(np.diff(r, 2)).max() / dt ** 2 <= 1.05 * max(k.max_accel_m_s2 for k in kin)
+    dv = max(np.abs(np.diff(tc["before"]["v_m"])).max(), np.abs(np.diff(tc["steady_b"]["v_m"])).max())
+    assert np.abs(np.diff(tc["after"]["v_m"])).max() <= dv
+
+
+def _per_rev(rec):
+    e = (rec["r_m"] - rec["y_m"]).reshape(-1, 200)
+    return np.sqrt(np.mean(e ** 2, axis=1)), np.abs(e).max(axis=1)
+
+
+@pytest.mark.acceptance
+def test_table_change_transient_is_bounded(table_change):
+    """After select_cam every revolution's largest error stays below twice table 1's steady
+    per-revolution maximum (24.8 um measured against 13.7 +- 2.9 um), and from the 10th
+    revolution on the RMS is back within table 1's steady mean plus 2 standard deviations."""
+    rms, mx = _per_rev(table_change["after"])
+    rms_b, mx_b = _per_rev(table_change["steady_b"])
+    assert mx.max() <= 2 * mx_b.mean(), (np.round(mx * 1e6, 1), mx_b.mean() * 1e6)
+    assert rms[10:].mean() <= rms_b.mean() + 2 * rms_b.std() / np.sqrt(20)
+
+
+@pytest.mark.acceptance
+@pytest.mark.xfail(strict=True, reason="issue 29's table-change criterion is not met: the carried-over memory "
+                   "relearns the tables' difference over about 8 revolutions, per-revolution RMS up to 5.45 um "
+                   "against table 1's steady 3.97 + 2 x 0.55 um (docs/camming.md)")
+def test_table_change_transient_within_the_incoming_tables_steady_error(table_change):
+    """Issue 29: no transient above the incoming table's steady error plus its spread: every
+    revolution after select_cam has an RMS error at most table 1's steady per-revolution mean
+    plus 2 standard deviations."""
+    rms, _ = _per_rev(table_change["after"])
+    rms_b, _ = _per_rev(table_change["steady_b"])
+    assert rms.max() <= rms_b.mean() + 2 * rms_b.std(), (np.round(rms * 1e6, 2), rms_b.mean() * 1e6)

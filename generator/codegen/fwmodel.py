@@ -122,6 +122,13 @@ def controller_order(available, requested=None) -> list[str]:
     return names
 
 
+# select_cam (docs/camming.md "Table change"): a change of cam table blends over a quarter
+# revolution of the master, a quintic in angle (C2: no step in the command, and at 600 r/min
+# its extra acceleration is at most 5.77 x (10 rev/s / 0.25 rev)^2 = 9.2 m/s^2 per mm of the
+# tables' difference, against the cam's own 1000 m/s^2)
+CAM_BLEND_REV = 0.25
+
+
 def board_names(model: dict) -> list[str]:
     """The names a board rendered from `model` reports (PONG `names`), index order."""
     return [c["name"] for c in model["controllers"]]
@@ -129,14 +136,16 @@ def board_names(model: dict) -> list[str]:
 
 def build_firmware_model(suite: dict, controllers: list[str], cam_table_m: np.ndarray, *,
                          suite_hash: str, u_limit_m: float = U_LIMIT_M, validation: dict | None = None,
-                         n_per_rev: int | None = None, speed_range_rpm=None, interp: int = MEMORY_INTERP) -> dict:
+                         n_per_rev: int | None = None, speed_range_rpm=None, interp: int = MEMORY_INTERP,
+                         cam_alt_m=(), cam_blend_rev: float = CAM_BLEND_REV) -> dict:
     """Flat, JSON-able model: one entry per generated controller, in the order given.
 
     validation: the results of `hydracam validate` for this suite (or None): which controllers
     the automatic selection may use (generator.codegen.selection).  n_per_rev: the repetitive
     period at the nominal speed (default: the cam table's length, one point a tick); the
     firmware's period then follows the master over speed_range_rpm (default the suite's range,
-    generator.core.master.SPEED_RANGE_RPM), interpolated by `interp` points."""
+    generator.core.master.SPEED_RANGE_RPM), interpolated by `interp` points.  cam_alt_m: further cam
+    tables of the same length, for the board's select_cam (1..), blended over cam_blend_rev."""
     recs = _controller_records(suite)
     if not controllers:
         raise InputError("no controllers selected")
@@ -154,6 +163,13 @@ def build_firmware_model(suite: dict, controllers: list[str], cam_table_m: np.nd
     cam = np.asarray(cam_table_m, float)
     if cam.ndim != 1 or cam.size < 16 or not np.all(np.isfinite(cam)):
         raise InputError("cam table must be a finite 1-D array of >= 16 points")
+    alts = [np.asarray(a, float) for a in cam_alt_m]
+    if any(a.shape != cam.shape or not np.all(np.isfinite(a)) for a in alts):
+        raise InputError(f"every further cam table must be finite and of the first's {cam.size} points")
+    if len(alts) > 15:
+        raise InputError("at most 16 cam tables can be generated")
+    if not 0 < float(cam_blend_rev) <= 4:           # (the board counts its progress in an int32)
+        raise InputError(f"cam blend {cam_blend_rev:g} rev: give 0 < blend <= 4 revolutions")
     dt = float(suite.get("sample_time_s", DT_S))
     if abs(dt - DT_S) > 1e-12:
         raise InputError(f"suite sample time {dt} s; the firmware runs at {DT_S} s")
@@ -173,7 +189,9 @@ def build_firmware_model(suite: dict, controllers: list[str], cam_table_m: np.nd
                     "rc": rc, "ff": _ff_record(name, plug["ff"])})
     model = {
         "schema": SCHEMA, "suite_hash": str(suite_hash), "generator_version": GENERATOR_VERSION,
-        "dt": DT_S, "cam": {"n": int(cam.size), "table_m": _floats(cam)},
+        "dt": DT_S, "cam": {"n": int(cam.size), "table_m": _floats(cam),
+                                  **({"alt_m": [_floats(a) for a in alts], "blend_rev": float(cam_blend_rev)}
+                                     if alts else {})},
         "u_limit_m": float(u_limit_m), "controllers": out,
         "selection": selection.build_selection(recs, list(controllers), cam, validation),
         "master": {"rpm_min": lo, "rpm_max": hi, "interp": int(interp)},

@@ -108,7 +108,8 @@ def _derive_config(cfg: dict, model: dict) -> dict:
                          f"+-{cfg['end_stop_m']} m")
     if abs(cfg["safe_pos_m"]) >= cfg["soft_limit_m"]:
         raise InputError(f"safe_pos_m {cfg['safe_pos_m']} must lie inside the soft limits +-{cfg['soft_limit_m']} m")
-    peak = max(abs(x) for x in model["cam"]["table_m"]) * max(1.0, cfg["init_scale"])
+    peak = max(abs(x) for t in [model["cam"]["table_m"], *model["cam"].get("alt_m", [])] for x in t) \
+        * max(1.0, cfg["init_scale"])
     if peak >= cfg["soft_limit_m"]:
         raise InputError(f"cam table reaches {peak:.6g} m, beyond the soft limits +-{cfg['soft_limit_m']} m")
     if cfg["max_enc_step_counts"] is None:

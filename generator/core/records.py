@@ -164,6 +164,8 @@ class FwController(_Record):
 class FwCam(_Record):
     n: int
     table_m: Floats
+    alt_m: list[Floats] = []     # select_cam's further tables (same n), absent when none
+    blend_rev: float = 0.25      # master revolutions a table change blends over
 
 
 class FwSelRow(_Record):

@@ -138,7 +138,8 @@ REASON = {"NONE": 0, "BAD_LENGTH": 1, "OUT_OF_RANGE": 2, "BAD_VERSION": 3, "QUEU
           "NOT_TRACKING": 7,         # plug-ins or cam scale stored while stopped: applied on resume
           "ALREADY_STOPPED": 8,      # stop while already stopping or holding: nothing to do
           "NOT_HOLDING": 9,          # resume before the stop ramp has reached the hold
-          "ALREADY_TRACKING": 10}    # resume while tracking: nothing to do
+          "ALREADY_TRACKING": 10,    # resume while tracking: nothing to do
+          "AT_MASTER_ANGLE": 11}     # select_cam stored: the change begins when the master passes its angle
 # what the operator reads for each reason (the supervisor's text; one source)
 REASON_TEXT = {"NONE": "", "BAD_LENGTH": "bad length", "OUT_OF_RANGE": "out of range",
                "BAD_VERSION": "protocol version mismatch", "QUEUE_FULL": "command queue full, retry",
@@ -147,7 +148,8 @@ REASON_TEXT = {"NONE": "", "BAD_LENGTH": "bad length", "OUT_OF_RANGE": "out of r
                "NOT_TRACKING": "stopped: takes effect on resume (g)",
                "ALREADY_STOPPED": "already stopped",
                "NOT_HOLDING": "the stop ramp has not reached the hold yet: resume when HOLDING",
-               "ALREADY_TRACKING": "already tracking"}
+               "ALREADY_TRACKING": "already tracking",
+               "AT_MASTER_ANGLE": "takes effect when the master passes the stated angle"}
 PLUGIN_BITS = {"RC": 1, "FF": 2}
 STATUS_BITS = {"SATURATED": 1, "STOPPING": 2, "HOLDING": 4, "REBASING": 8, "RC_FADING": 16,
                "SWITCHING": 32, "FF_FADING": 64,
@@ -242,6 +244,12 @@ MESSAGES = (
             "progress and later ones (the board then ramps, and its preview knows the ramp); above the "
             "build's maximum (scale_rate_per_s): rejected, out of range",
             fields=(Field("rate", "f32", "1/s", "1e-4 .. the build's scale_rate_per_s", lo=1e-4, hi=100.0),)),
+    # issue 29 item 3 (docs/camming.md "Table change"): its own entry, additive
+    Message(0x1C, "select_cam", "host", "change to cam table `index` when the master next passes `at_rev`, "
+            "blended over the build's cam_blend_rev (bumpless; the repetitive memory carries over); while "
+            "stopped: selected at once, used on resume; during a blend: rejected, retry",
+            fields=(Field("index", "u8", "", "0 .. n_cam_tables-1", lo=0, hi="n_cam_tables - 1"),
+                    Field("at_rev", "f32", "rev", "master angle of the change, 0 .. 1", lo=0.0, hi=1.0))),
 )
 # The board's telemetry: the tick captures one sample a record (the record fields plus the frame
 # fields below, which the frame takes from its first sample); the background packs consecutive
@@ -385,6 +393,10 @@ def encode_set_cam_scale(seq: int, scale: float) -> bytes:
 
 def encode_set_scale_rate(seq: int, rate_per_s: float) -> bytes:
     return encode("set_scale_rate", seq, rate=rate_per_s)
+
+
+def encode_select_cam(seq: int, index: int, at_rev: float) -> bytes:
+    return encode("select_cam", seq, index=index, at_rev=at_rev)
 
 
 def encode_stop(seq: int) -> bytes:
@@ -615,8 +627,15 @@ def _command_arg(m: Message) -> str | None:
         return ""
     if len(m.fields) == 1 and m.fields[0].type in ("u8", "f32"):
         return "cmd->farg" if m.fields[0].type == "f32" else "cmd->arg"
+    if [f.type for f in m.fields] == ["u8", "f32"]:
+        return "cmd->arg"                   # and the f32 to farg (_command_arg2)
     raise ValueError(f"host message {m.name}: the board's command queue carries one u8 or f32 argument, "
                      f"got {', '.join(f.name + ':' + f.type for f in m.fields)}")
+
+
+def _command_arg2(m: Message) -> str:
+    """A (u8, f32) command's second argument: farg ('' for the others)."""
+    return "cmd->farg" if [f.type for f in m.fields] == ["u8", "f32"] else ""
 
 
 def c_model() -> dict:
@@ -631,7 +650,8 @@ def c_model() -> dict:
         "sample": {"frame": [f for f in fields(tlm.fields, tlm.offsets) if f["name"] not in TLM_PER_FRAME],
                    "record": fields(tlm.record, tlm.record_offsets), "batch_keys": list(TLM_BATCH_KEYS)},
         "commands": [{"name": m.name, "arg": _command_arg(m),
-                      "field": m.fields[0].name if m.fields else ""} for m in host],
+                      "field": m.fields[0].name if m.fields else "",
+                      "arg2": _command_arg2(m), "field2": m.fields[-1].name if m.fields else ""} for m in host],
         "tlm_max_payload": tlm.fixed_len + tlm.max_records * tlm.record_len,
         # COBS adds one byte per 254 and the leading code byte; delimiters are not stored
         "max_host_frame": longest_host + longest_host // 254 + 1,
