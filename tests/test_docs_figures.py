@@ -51,10 +51,6 @@ def test_table1_as_committed(comparison):
     assert not _only(comparison, "Table I "), "\n".join(comparison)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "docs/figures.json was collected before the numerics merge; Table II moved with the new "
-    "controllers (A at 4 mm 0.232 -> 0.205, E 0.167 -> 0.143, measured 2026-12-18 in a fresh "
-    "clone): re-collect with `hydracam demo` then `hydracam docs --demo build/demo`"))
 def test_table2_as_committed(comparison):
     assert not _only(comparison, "Table II "), "\n".join(comparison)
 

@@ -116,6 +116,9 @@ def test_supervisor_switches_the_qemu_board_sees_the_ack_and_survives_a_pulled_l
             await pilot.pause(0.2)
             assert "LINK OK" in _text(app, "#status")
             assert st.link.lost_count >= 1 and st.link.reconnects >= 1
-            assert st.snapshot(1).board.controller == board.names.index("F")   # the new board starts with F
+            # the new board is started with F: `pil --free --controller F` sends set_controller in
+            # its first ticks, and F is in the telemetry once that switch's warm-up is done (under
+            # load the 200 samples above can come before it, when the board still runs its default)
+            assert await _until(pilot, lambda: st.snapshot(1).board.controller == board.names.index("F"), 30.0)
             await pilot.press("q")
     asyncio.run(main())
