@@ -89,6 +89,11 @@ def test_band_spec_is_checked(tmp_path):
     assert spec["bands"][0]["ranges"] == {"oil_temp_c": [20.0, 30.0]} and spec["ranges"] == ["A", "F"]
     (tmp_path / "s2.toml").write_text(good + '[band.frf_by_range]\nA = ["y.csv", "z.csv"]\n')
     assert [p.name for p in load_band_spec(tmp_path / "s2.toml")["bands"][0]["frf_by_range"]["A"]] == ["y.csv", "z.csv"]
+    (tmp_path / "s4.toml").write_text(good + 'memory_frf = ["y.csv", "z.csv"]\n')
+    assert [p.name for p in load_band_spec(tmp_path / "s4.toml")["bands"][0]["memory_frf"]] == ["y.csv", "z.csv"]
+    (tmp_path / "s5.toml").write_text(good + 'memory_frf = "y.csv"\n')
+    with pytest.raises(InputError, match="memory_frf must be a list"):
+        load_band_spec(tmp_path / "s5.toml")
     (tmp_path / "s3.toml").write_text(good + '[band.frf_by_range]\nC = ["y.csv"]\n')
     with pytest.raises(InputError, match="frf_by_range"):
         load_band_spec(tmp_path / "s3.toml")

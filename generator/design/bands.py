@@ -18,6 +18,9 @@ The band spec (TOML, schema "hydracam-bands/1"; examples/bands-drift.toml):
     designed_at = ["oil_temp_c=25,mass_kg=8.55"]   # the condition of each sweep, as measured
     [band.frf_by_range]                  # optional: a range designed from other sweeps, e.g.
     A = ["frf/t20-m808.csv", "frf/t28-m903.csv"]   # A over the band's stiffest and softest corners
+    memory_frf = ["frf/t20-m808.csv", "frf/t28-m903.csv"]  # optional: the repetitive memory of
+                                         # the ranges designed from `frf` is chosen robustly stable
+                                         # against these sweeps' plants too (bandmemory.recheck)
 
 `build_banded_suite` designs each band's ranges from its own FRF family (generator.design.suite
 build_suite: one store entry per band, so a band designed before is reused) and assembles the
@@ -79,9 +82,9 @@ def load_band_spec(path) -> dict:
         where = f"{path}: band[{i}]"
         if not isinstance(b, dict):
             raise InputError(f"{where}: must be a table")
-        extra = sorted(set(b) - {"name", "frf", "designed_at", "frf_by_range", *BAND_KEYS})
+        extra = sorted(set(b) - {"name", "frf", "designed_at", "frf_by_range", "memory_frf", *BAND_KEYS})
         if extra:
-            raise InputError(f"{where}: unknown key(s) {', '.join(extra)} (expected name, frf, designed_at, "
+            raise InputError(f"{where}: unknown key(s) {', '.join(extra)} (expected name, frf, designed_at, memory_frf, "
                              f"{', '.join(BAND_KEYS)})")
         name = b.get("name")
         if not isinstance(name, str) or not _NAME.match(name) or name in seen:
@@ -112,7 +115,11 @@ def load_band_spec(path) -> dict:
         if (not isinstance(by, dict) or any(r not in names for r in by)
                 or any(not isinstance(v, list) or not v or not all(isinstance(f, str) for f in v) for v in by.values())):
             raise InputError(f"{where} ({name}): frf_by_range maps ranges of `ranges` to non-empty lists of FRF files")
+        mem = b.get("memory_frf", [])
+        if not isinstance(mem, list) or not all(isinstance(f, str) for f in mem):
+            raise InputError(f"{where} ({name}): memory_frf must be a list of FRF files")
         bands.append({"name": name, "ranges": ranges, "frf": [(path.parent / f) for f in frf],
+                      "memory_frf": [(path.parent / f) for f in mem],
                       "designed_at": [str(t) for t in at],
                       "frf_by_range": {r: [(path.parent / f) for f in v] for r, v in by.items()}})
     return {"path": path, "ranges": list(names), "bands": bands}
@@ -132,9 +139,11 @@ def assemble(spec: dict, band_suites: list[dict]) -> dict:
             controllers[keys[rng]] = s["controllers"][rng]
         bands.append({"name": b["name"], "ranges": b["ranges"], "controllers": keys,
                       "frf": [p.name for p in b["frf"]], "designed_at": b["designed_at"],
-                      **({"note": "; ".join(f"{r} from {', '.join(p.name for p in v)}"
-                                            for r, v in b["frf_by_range"].items())}
-                         if b.get("frf_by_range") else {})})
+                      **({"note": "; ".join([f"{r} from {', '.join(p.name for p in v)}"
+                                             for r, v in b["frf_by_range"].items()]
+                                            + ([f"memory checked against {', '.join(p.name for p in b['memory_frf'])}"]
+                                               if b.get("memory_frf") else []))}
+                         if b.get("frf_by_range") or b.get("memory_frf") else {})})
         timing[b["name"]] = s.get("timing")
     return {
         "schema": SCHEMA_BANDS,
@@ -162,6 +171,19 @@ def build_banded_suite(spec: dict, read_frf, *, seed: int = 0, log=print) -> dic
             frf = frfs[0] if len(frfs) == 1 else family(frfs, [p.stem for p in paths])
             return build_suite(frf, names=tuple(names), seed=seed)
         s = one(b["frf"], spec["ranges"])
+        if b.get("memory_frf"):                 # the memory checked against the band's corners
+            from .bandmemory import recheck
+            centre = read_frf(b["frf"][0]) if len(b["frf"]) == 1 else None
+            if centre is None:
+                raise InputError(f"band {b['name']}: memory_frf needs a band designed from one sweep")
+            corners = [read_frf(p) for p in b["memory_frf"]]
+            for rng in spec["ranges"]:
+                if rng in b.get("frf_by_range", {}):
+                    continue
+                old = s["controllers"][rng]["plugins"]["rc"]["q_name"]
+                s = {**s, "controllers": {**s["controllers"], rng: recheck(s["controllers"][rng], rng, centre, corners)}}
+                log(f"  band {b['name']}: {rng}'s memory against {', '.join(p.name for p in b['memory_frf'])}: "
+                    f"Q {old} -> {s['controllers'][rng]['plugins']['rc']['q_name']}")
         for rng, paths in b.get("frf_by_range", {}).items():     # a range from its own sweeps
             log(f"  band {b['name']}: {rng} from {', '.join(p.name for p in paths)}")
             s = {**s, "controllers": {**s["controllers"], rng: one(paths, [rng])["controllers"][rng]}}
