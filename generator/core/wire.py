@@ -141,7 +141,8 @@ REASON = {"NONE": 0, "BAD_LENGTH": 1, "OUT_OF_RANGE": 2, "BAD_VERSION": 3, "QUEU
           "ALREADY_STOPPED": 8,      # stop while already stopping or holding: nothing to do
           "NOT_HOLDING": 9,          # resume before the stop ramp has reached the hold
           "ALREADY_TRACKING": 10,    # resume while tracking: nothing to do
-          "NO_BAND": 11}             # set_condition outside every operating band: the band in force is kept
+          "NO_BAND": 11,             # set_condition outside every operating band: the band in force is kept
+          "AT_MASTER_ANGLE": 12}     # select_cam stored: the change begins when the master passes its angle
 # what the operator reads for each reason (the supervisor's text; one source)
 REASON_TEXT = {"NONE": "", "BAD_LENGTH": "bad length", "OUT_OF_RANGE": "out of range",
                "BAD_VERSION": "protocol version mismatch", "QUEUE_FULL": "command queue full, retry",
@@ -151,7 +152,8 @@ REASON_TEXT = {"NONE": "", "BAD_LENGTH": "bad length", "OUT_OF_RANGE": "out of r
                "ALREADY_STOPPED": "already stopped",
                "NOT_HOLDING": "the stop ramp has not reached the hold yet: resume when HOLDING",
                "ALREADY_TRACKING": "already tracking",
-               "NO_BAND": "condition outside every operating band of the suite: band kept"}
+               "NO_BAND": "condition outside every operating band of the suite: band kept",
+               "AT_MASTER_ANGLE": "takes effect when the master passes the stated angle"}
 PLUGIN_BITS = {"RC": 1, "FF": 2}
 STATUS_BITS = {"SATURATED": 1, "STOPPING": 2, "HOLDING": 4, "REBASING": 8, "RC_FADING": 16,
                "SWITCHING": 32, "FF_FADING": 64,
@@ -253,6 +255,12 @@ MESSAGES = (
             "every band: rejected (NO_BAND) and the band in force is kept",
             fields=(Field("oil_temp_c", "f32", "deg C", "oil temperature sensor", lo=-20.0, hi=120.0),
                     Field("tool_mass_kg", "f32", "kg", "moving mass with the tool in use", lo=0.01, hi=1e4))),
+    # issue 29 item 3 (docs/camming.md "Table change"): its own entry, additive
+    Message(0x1C, "select_cam", "host", "change to cam table `index` when the master next passes `at_rev`, "
+            "blended over the build's cam_blend_rev (bumpless; the repetitive memory carries over); while "
+            "stopped: selected at once, used on resume; during a blend: rejected, retry",
+            fields=(Field("index", "u8", "", "0 .. n_cam_tables-1", lo=0, hi="n_cam_tables - 1"),
+                    Field("at_rev", "f32", "rev", "master angle of the change, 0 .. 1", lo=0.0, hi=1.0))),
 )
 # The board's telemetry: the tick captures one sample a record (the record fields plus the frame
 # fields below, which the frame takes from its first sample); the background packs consecutive
@@ -396,6 +404,10 @@ def encode_set_cam_scale(seq: int, scale: float) -> bytes:
 
 def encode_set_scale_rate(seq: int, rate_per_s: float) -> bytes:
     return encode("set_scale_rate", seq, rate=rate_per_s)
+
+
+def encode_select_cam(seq: int, index: int, at_rev: float) -> bytes:
+    return encode("select_cam", seq, index=index, at_rev=at_rev)
 
 
 def encode_stop(seq: int) -> bytes:
@@ -624,7 +636,7 @@ def _command_arg(m: Message) -> str | None:
     """Where the board's command parser puts a host message's argument (the C lvalue), '' for none.
 
     The tick's command queue carries one u8 (`arg`) or one f32 (`farg`), or two f32 (`farg`,
-    `farg2`: set_condition); ping's token is answered by the background at once (PONG) and never
+    `farg2`: set_condition), or a u8 and an f32 (`arg`, `farg2`: select_cam); ping's token is answered by the background at once (PONG) and never
     queued."""
     if m.name == "ping":
         return "*ping_token"
@@ -634,6 +646,8 @@ def _command_arg(m: Message) -> str | None:
         return "cmd->farg" if m.fields[0].type == "f32" else "cmd->arg"
     if len(m.fields) == 2 and all(f.type == "f32" for f in m.fields):
         return "cmd->farg"
+    if [f.type for f in m.fields] == ["u8", "f32"]:
+        return "cmd->arg"                   # and the f32 to farg2 (select_cam)
     raise ValueError(f"host message {m.name}: the board's command queue carries one u8 or f32 argument, "
                      f"got {', '.join(f.name + ':' + f.type for f in m.fields)}")
 
