@@ -12,8 +12,8 @@ from typing import Callable
 
 import numpy as np
 
-from .rig import Rig
-from .rigparams import RigParams
+from sim.rig import Rig
+from sim.rigparams import RigParams
 
 DEFAULT_AMPLITUDES_MM = (0.5, 1.0, 2.0, 3.0, 4.0, 5.0)
 

@@ -78,7 +78,7 @@ def cam_warnings(cam_profile_m, rpm: float, scale: float, params, what: str = "c
     """The warnings for tracking cam_profile_m (None: the built-in lobe) at rpm and scale."""
     from generator.core.cam import CamReference
 
-    from .rigparams import load_rig
+    from sim.rigparams import load_rig
     n = 120000.0 / rpm
     if abs(n - round(n)) < 1e-9:
         samples = CamReference(cam_profile_m, rpm=rpm, scale=scale).samples
@@ -100,7 +100,7 @@ def capacity_rpm(cam_profile_m, scale: float, params, hi_rpm: float = 1.0e4) -> 
     at this scale: force and flow shares at most 1.  Both grow with speed (acceleration with its
     square, velocity with it), so the speed is found by bisection to 0.1 r/min; hi_rpm if the rig
     carries the cam even there."""
-    from .rigparams import load_rig
+    from sim.rigparams import load_rig
     params = params or load_rig()
     samples = _dense_samples(cam_profile_m, scale)
 

@@ -24,7 +24,7 @@ import tomllib
 
 from generator.core.errors import InputError
 
-from .rigparams import RigParams
+from sim.rigparams import RigParams
 
 KEYS = {"oil_temp_c": ("deg C", -20.0, 120.0), "mass_kg": ("kg", 0.01, 1e4), "p_supply_pa": ("Pa", 1e5, 1e8)}
 # [conditions] key -> (unit, default, source of the default, plausible range)

@@ -8,10 +8,10 @@ from multiprocessing import Manager
 
 import numpy as np
 
-from .analyzer import SweepSettings, measure_amplitude
+from sim.analyzer import SweepSettings, measure_amplitude
 from generator.core.frf import FrfSet
 from generator.core.progress import Progress
-from .rigparams import RigParams
+from sim.rigparams import RigParams
 
 
 def _worker(params: RigParams, amp_mm: float, settings: SweepSettings, seed: int, queue):

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .native import rig_lib
-from .rigparams import RigParams, load_rig
+from sim.native import rig_lib
+from sim.rigparams import RigParams, load_rig
 
 
 def c_rig_params(ffi, lib, params: RigParams):
@@ -69,7 +69,7 @@ class Rig:
     def saturation(self) -> dict:
         """Share of the control periods since reset with the rig saturated, per kind
         (sim.verdicts.saturation_shares)."""
-        from .verdicts import saturation_shares
+        from sim.verdicts import saturation_shares
         return saturation_shares(self._r.sat)
 
     def step(self, v3m: float):

@@ -88,10 +88,10 @@ def settle_and_record(run: RunCycles, n: int, fixed_cycles: int | None = None,
     if not why and growing_at_end(np.concatenate(parts)):
         why = "error growing at the end of the run"
     if not why and dt is not None:
-        from .verdicts import tracking_limit_cycle
+        from sim.verdicts import tracking_limit_cycle
         why = tracking_limit_cycle(parts[-1], n, dt)
     if not why and dt is not None and predicted is not None:
-        from .verdicts import excess_error
+        from sim.verdicts import excess_error
         why = excess_error(parts[-1][:PAPER_CYCLES * n], n, dt, predicted[0], predicted[1])
     return done(settle, steady, why)
 

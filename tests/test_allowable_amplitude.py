@@ -1,6 +1,6 @@
-"""Table I column 2 (sim.validate.allowable_amplitude): the contiguous passing range that holds
+"""Table I column 2 (sim.experiments.validate.allowable_amplitude): the contiguous passing range that holds
 the designed range's smallest amplitude, so one marginal point below it does not empty the column."""
-from sim.validate import SENSITIVITY_AMPLITUDES_MM, allowable_amplitude
+from sim.experiments.validate import SENSITIVITY_AMPLITUDES_MM, allowable_amplitude
 
 AMPS = SENSITIVITY_AMPLITUDES_MM          # 0.15 ... 4 mm
 

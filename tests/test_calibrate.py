@@ -7,7 +7,7 @@ import pytest
 
 from generator.cli import main
 from generator.core.frf import FrfSet
-from sim.calibrate import (FREE_AUTO, Calibration, CalibrationInputError, analyse, bounds, parse_free,
+from sim.experiments.calibrate import (FREE_AUTO, Calibration, CalibrationInputError, analyse, bounds, parse_free,
                            residuals, rig_toml, sigma_rel, starts, write_atomic)
 from sim.rigparams import load_rig
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sim.analyzer import SweepSettings
-from sim.calibrate import FREE_AUTO, calibrate, identifiable
+from sim.experiments.calibrate import FREE_AUTO, calibrate, identifiable
 from sim.measure import measure_rig
 from sim.rigparams import load_rig
 
@@ -74,8 +74,8 @@ STEP_MM = (0.1, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)      # Table II's steps (and its 0
 
 def _closed_loop(suite, suite_file, rig_path) -> dict:
     """Table II's verdict per controller and step, and the full-scale Table III cells of A and F."""
-    from sim.table3 import run_table3_cases, table3_cases
-    from sim.validate import step_response
+    from sim.experiments.table3 import run_table3_cases, table3_cases
+    from sim.experiments.validate import step_response
     rig = load_rig(rig_path)
     steps = {(n, a): step_response(rig, suite["controllers"][n]["kfb_sos"], a, seed=2).unstable
              for n in "ABCDEF" for a in STEP_MM}
@@ -95,7 +95,7 @@ def _closed_loop(suite, suite_file, rig_path) -> dict:
 def test_twin_closed_loop_verdicts_agree(name, default_suite, default_suite_file, tmp_path):
     """What the twin was never fitted on: Table II stable/unstable for every controller and step,
     and the full-scale A/F and F RMS within 15 % (the default rig's suite as the probe, seed 2)."""
-    from sim.calibrate import rig_toml, write_atomic
+    from sim.experiments.calibrate import rig_toml, write_atomic
     rt = roundtrip(name)
     twin_path = tmp_path / "twin.toml"
     write_atomic(twin_path, rig_toml(rt["cal"], "frf.csv", "sha256 test", "test"))

@@ -135,11 +135,11 @@ def test_memory_follows_a_rippling_master(default_suite):
 
 @pytest.mark.parametrize("spec", ("540", "ripple:600:0.02:2"))
 def test_python_twin_and_generated_c_agree_off_whole_ticks(default_suite, spec):
-    """The Python reference (sim.tracking.PyMasterRun) and the generated C (sim.emulator.MasterRun)
+    """The Python reference (sim.experiments.tracking.PyMasterRun) and the generated C (sim.boards.emulator.MasterRun)
     at a speed of no whole number of ticks and under ripple: the same metrics (measured equal to
     the printed digits, seed 0), asserted within 1 %."""
-    from sim.emulator import run_master_case_c
-    from sim.tracking import TrackingCase, run_master_case
+    from sim.boards.emulator import run_master_case_c
+    from sim.experiments.tracking import TrackingCase, run_master_case
     case = TrackingCase("F", 1.0, settle_cycles=10)
     c = run_master_case_c(default_suite, case, parse_master(spec))
     p = run_master_case(default_suite, case, parse_master(spec))
@@ -160,8 +160,8 @@ def test_track_refuses_a_speed_outside_the_range(default_suite_file, capsys):
 
 def test_board_faults_when_the_master_leaves_the_speed_range(default_suite):
     """A step to 1000 r/min (beyond the build's 900): the board latches MASTER_SPEED."""
-    from sim.emulator import MasterRun
-    from sim.tracking import TrackingCase
+    from sim.boards.emulator import MasterRun
+    from sim.experiments.tracking import TrackingCase
     run = MasterRun(default_suite, TrackingCase("F", 0.1), parse_master("step:600:1000:0.3"))
     why = ""
     while not why and run.k < 2000:
@@ -180,9 +180,9 @@ def _sweep_rows(suite, scale, rig=None):
     cam at (sim.camcheck.capacity_rpm); above it, the run must still complete (a 'failed'
     verdict, error far beyond eq. 21, is the rig's force limit, not the loop's)."""
     from sim.camcheck import capacity_rpm
-    from sim.emulator import run_master_case_c
+    from sim.boards.emulator import run_master_case_c
     from sim.rigparams import load_rig
-    from sim.tracking import TrackingCase
+    from sim.experiments.tracking import TrackingCase
     rig = rig or load_rig()
     cap = capacity_rpm(None, scale, rig)
     rows = []
@@ -240,15 +240,15 @@ def test_rig_capacity_at_the_declared_top_speed():
 
 @pytest.fixture(scope="module")
 def steady_600(default_suite):
-    from sim.emulator import run_case_c
-    from sim.tracking import TrackingCase
+    from sim.boards.emulator import run_case_c
+    from sim.experiments.tracking import TrackingCase
     return run_case_c(default_suite, TrackingCase("F", 1.0, long_cycles=LONG), target=F32)["long"]["rms_um_mean"]
 
 
 @pytest.fixture(scope="module")
 def ripple_rms(default_suite):
-    from sim.emulator import run_master_case_c
-    from sim.tracking import TrackingCase
+    from sim.boards.emulator import run_master_case_c
+    from sim.experiments.tracking import TrackingCase
     out = {}
     for hz in (1, 2, 5):
         res = run_master_case_c(default_suite, TrackingCase("F", 1.0, long_cycles=LONG),
@@ -278,8 +278,8 @@ def test_ripple_rms_within_one_and_a_half_of_steady(ripple_rms, steady_600):
 
 @pytest.fixture(scope="module")
 def ramp_run(default_suite):
-    from sim.emulator import MasterRun
-    from sim.tracking import TrackingCase
+    from sim.boards.emulator import MasterRun
+    from sim.experiments.tracking import TrackingCase
     prof = parse_master("ramp:300:600:10:10")          # 10 s at 300 r/min (50 revolutions) first
     run = MasterRun(default_suite, TrackingCase("F", 1.0), prof, target=F32)
     rms = []
@@ -313,10 +313,10 @@ def test_pil_ripple_case_agrees_with_the_emulator(default_suite):
     """One ripple case (+-2 % at 2 Hz) through lock-step PIL (the Cortex-M4F image on QEMU) and
     through the emulator's generic-f32 build, the target's arithmetic: RMS within 2 % (measured
     equal, docs/camming.md)."""
-    from sim import pil
-    from sim.emulator import MasterRun
+    from sim.boards import pil
+    from sim.boards.emulator import MasterRun
     from sim.steady import settle_and_record
-    from sim.tracking import TrackingCase
+    from sim.experiments.tracking import TrackingCase
     from generator.core.metrics import tracking_metrics
     if pil.missing_tools():
         pytest.skip(pil.missing_tools())
@@ -371,8 +371,8 @@ def test_engage_from_rest_at_three_master_angles(default_suite):
     no command change per tick exceeds the steady tracking's."""
     from generator.core import wire as pr
     from generator.core.cam import cam_kinematics, synth_cam
-    from sim.emulator import MasterRun
-    from sim.tracking import TrackingCase
+    from sim.boards.emulator import MasterRun
+    from sim.experiments.tracking import TrackingCase
     kin = cam_kinematics(synth_cam(200), 10.0)
     for ang in (0.0, 0.3, 0.62):
         run = MasterRun(default_suite, TrackingCase("F", 1.0), constant(600.0))
@@ -421,8 +421,8 @@ def test_cam_out_to_rest_with_the_master_turning(default_suite):
     ramp's s'·cam term): asserted bounded, not good (docs/camming.md)."""
     from generator.core import wire as pr
     from generator.core.cam import cam_kinematics, synth_cam
-    from sim.emulator import MasterRun
-    from sim.tracking import TrackingCase
+    from sim.boards.emulator import MasterRun
+    from sim.experiments.tracking import TrackingCase
     kin = cam_kinematics(synth_cam(200), 10.0)
     for rpm, ang in ((600.0, 0.0), (540.0, 0.3), (600.0, 0.62)):
         run = MasterRun(default_suite, TrackingCase("F", 1.0), constant(rpm), target="generic-f32")
@@ -460,8 +460,8 @@ def _track(run, n):
 def _settled(suite, cam_profile_m=None, revs=40):
     """F x1 at 600 r/min (200 ticks a revolution, angle 0 at tick 0) on the float32 build with two
     cam tables, `revs` revolutions tracked."""
-    from sim.emulator import MasterRun
-    from sim.tracking import TrackingCase
+    from sim.boards.emulator import MasterRun
+    from sim.experiments.tracking import TrackingCase
     run = MasterRun(suite, TrackingCase("F", 1.0), constant(600.0), target="generic-f32",
                     alt_profiles_m=[_second_lobe()], cam_profile_m=cam_profile_m)
     run.run_revs(1)

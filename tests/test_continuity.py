@@ -69,8 +69,8 @@ def _run(rec: dict, target: str) -> dict:
     """F at full scale on one build, with the 50-cycle means (the five-cycle figures right after
     steady state wander by 10-25 % between runs that the long means resolve to 2 %)."""
     from generator.core.metrics_long import LONG_CYCLES
-    from sim.emulator import run_case_c
-    from sim.tracking import TrackingCase
+    from sim.boards.emulator import run_case_c
+    from sim.experiments.tracking import TrackingCase
     res = run_case_c(_suite(rec), TrackingCase(*CASE_ARGS, seed=0, long_cycles=LONG_CYCLES), target=target)
     assert not res["unstable"], f"{target}: {res['reason']}"
     return res["long"]

@@ -22,8 +22,8 @@ def stored():
 
 @pytest.fixture(scope="module")
 def fresh(pipeline_suite):
-    from sim.table3 import run_table3_cases, table3_cases
-    from sim.validate_suite import validate_suite
+    from sim.experiments.table3 import run_table3_cases, table3_cases
+    from sim.experiments.validate_suite import validate_suite
 
     from generator.reporting.tables import is_table3_cell
     doc, path = pipeline_suite

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from generator.cli import main
-from sim import emulator as em
+from sim.boards import emulator as em
 from generator.reference.controllers import BASELINE
-from sim.tracking import TrackingCase, run_case
+from sim.experiments.tracking import TrackingCase, run_case
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 

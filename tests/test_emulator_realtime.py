@@ -12,7 +12,7 @@ import pytest
 serial = pytest.importorskip("serial")
 
 from generator.core import wire as pr  # noqa: E402
-from sim.realtime import RealtimeEmulator, decimation_for_baud  # noqa: E402
+from sim.boards.realtime import RealtimeEmulator, decimation_for_baud  # noqa: E402
 
 pytestmark = pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="gcc not installed")
 ROOT = Path(__file__).resolve().parents[1]

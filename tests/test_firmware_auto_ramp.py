@@ -2,7 +2,7 @@
 
 The generated host firmware (all six controllers of the designed suite, its selection table made
 from the suite and the validation on the rig) runs closed around the rig model in the emulator
-(sim/emulator.py, all C), at the board's default configuration (fades, slews, warm-up, fault
+(sim/boards/emulator.py, all C), at the board's default configuration (fades, slews, warm-up, fault
 limits).  The board makes the ramp: set_scale_rate(0.03 /s), set_cam_scale(1.0), and at the top
 set_cam_scale(0.1), so that its feedforward's preview knows the scale of every future sample.  (A
 ramp sent as a staircase of set_cam_scale commands, one every 10 ms, leaves the preview one step

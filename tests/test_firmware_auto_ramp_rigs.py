@@ -27,10 +27,10 @@ RIG = "sim/rigs/valve38.toml"
 def rig_board(tmp_path_factory):
     from generator.core.suitefile import load_suite, write_suite
     from generator.design.suite import build_suite
-    from sim import emulator as em
+    from sim.boards import emulator as em
     from sim.measure import measure_rig
     from sim.rigparams import load_rig
-    from sim.validate_suite import validate_suite
+    from sim.experiments.validate_suite import validate_suite
 
     params = load_rig(RIG)
     frf = measure_rig(params, (0.5, 1, 2, 3, 4, 5), seed=0, show_progress=False)

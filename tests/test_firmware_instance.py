@@ -29,7 +29,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def emu_lib(model):
-    from sim import emulator as em
+    from sim.boards import emulator as em
     from sim.rigparams import load_rig
     params = load_rig()
     n = len(model["cam"]["table_m"])
@@ -38,7 +38,7 @@ def emu_lib(model):
 
 
 def _emulator(emu_lib, controller: int, scale: float, seed: int):
-    from sim import emulator as em
+    from sim.boards import emulator as em
     lib, params, n = emu_lib
     e = em.Emulator(lib, params, seed=seed, n_per_rev=n)
     e.command(pr.encode_set_controller(1, controller) + pr.encode_set_plugins(2, True, True)
@@ -112,7 +112,7 @@ def test_two_host_firmwares_interleaved_tick_by_tick(model, tmp_path):
 
 # --- overrun on the Cortex-M (QEMU mps2-an386) ---------------------------------------------------
 def _qemu_missing():
-    from sim import pil
+    from sim.boards import pil
     return pil.missing_tools()
 
 
@@ -122,7 +122,7 @@ def test_overrun_fires_on_a_long_tick_and_not_in_normal_running(model):
     reads SysTick's pending bit (ICSR.PENDSTSET) as the handler ends.  In QEMU, 40 ticks from the
     2 kHz SysTick interrupt: none overruns; with tick 15 made longer than a period (it waits for
     SysTick to wrap once more) the handler sees it, and OVERRUN latches at the next tick."""
-    from sim import pil
+    from sim.boards import pil
     normal = pil.overrun_run(model, ticks=40, long_tick=0)
     assert normal["ticks"] == 40
     assert normal["overruns"] == 0 and normal["first_tick"] == 0

@@ -32,7 +32,7 @@ SCALES = (0.1, 0.5, 0.8, 1.0)
 
 
 def _board(suite, scale):
-    from sim import emulator as em
+    from sim.boards import emulator as em
     from sim.rigparams import load_rig
     rig = load_rig()
     table = em._cam_table(None, 600.0)

@@ -15,7 +15,7 @@ K_SE = 2.0
 def both_builds(pipeline_suite):
     """The suite `make demo` ships (tests/conftest.py): the same store cells as the demo's Table III
     (c-f32) and the figures test's (c), made once for the three."""
-    from sim.table3 import run_table3_cases, table3_cases
+    from sim.experiments.table3 import run_table3_cases, table3_cases
     cases = [c for c in table3_cases(list("ABCDEF"), SCALES) if c.plugins == ("fb", "rc", "ff")
              and c.controller in "ABCDEF"]
     return {engine: run_table3_cases(pipeline_suite[1], cases, engine=engine, show_progress=False)

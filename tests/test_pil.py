@@ -17,7 +17,7 @@ import pytest
 
 from generator.codegen import render as firmware
 from generator.core import wire as pr
-from sim import pil
+from sim.boards import pil
 
 pytestmark = pytest.mark.skipif(pil.missing_tools() is not None, reason=f"PIL: {pil.missing_tools()}")
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from sim import pil
+from sim.boards import pil
 from supervisor.app import SupervisorApp
 from supervisor.link import SerialLink
 from testsupport.sv_pilot import until as _until, text as _text

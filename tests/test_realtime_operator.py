@@ -165,7 +165,7 @@ def _replay(suite, cmds, n_ticks, chunk=200):
     """The board of `emulate --serve` (same build, rig seed 0) in batch: each command given to the
     tick that applied it in the run, a ping every chunk (the link watchdog), telemetry from its
     own link; the records of ticks 0 .. n_ticks - 1 by index."""
-    from sim.realtime import RealtimeEmulator
+    from sim.boards.realtime import RealtimeEmulator
     emu = RealtimeEmulator(suite, controllers=list(CONTROLLERS), port=None)._build()
     out = bytearray()
     todo = list(cmds)

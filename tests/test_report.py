@@ -54,8 +54,8 @@ class StrictTags(HTMLParser):
 def small_run(tmp_path_factory, default_frf_csv, default_suite_file):
     from generator.core.suitefile import load_suite
     from sim.rigparams import load_rig
-    from sim.table3 import run_table3_cases, table3_cases, write_traces
-    from sim.validate_suite import validate_controller
+    from sim.experiments.table3 import run_table3_cases, table3_cases, write_traces
+    from sim.experiments.validate_suite import validate_controller
 
     out = tmp_path_factory.mktemp("run")
     shutil.copy(default_frf_csv, out / "frf.csv")

@@ -1,9 +1,9 @@
-"""sim.rig_margin: the gain factor at which a step goes unstable on the rig, per step amplitude."""
+"""sim.experiments.rig_margin: the gain factor at which a step goes unstable on the rig, per step amplitude."""
 import numpy as np
 
-from sim.rig_margin import format_margins, scaled_sos, step_gain_margin
+from sim.experiments.rig_margin import format_margins, scaled_sos, step_gain_margin
 from sim.rigparams import load_rig
-from sim.validate import step_response
+from sim.experiments.validate import step_response
 
 
 def test_scaled_sos_scales_the_gain_only():

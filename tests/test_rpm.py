@@ -5,8 +5,8 @@ from generator.codegen import render
 from generator.core.suitefile import load_suite
 from generator.design.plugins import plugins_for_n
 from generator.reference.controllers import plugin_designs
-from sim import emulator as em
-from sim.tracking import TrackingCase, run_case
+from sim.boards import emulator as em
+from sim.experiments.tracking import TrackingCase, run_case
 
 
 def test_plugins_for_n_keeps_the_stored_design_and_designs_for_another_n(default_suite_file):

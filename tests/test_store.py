@@ -138,7 +138,7 @@ def test_source_digest_follows_the_import_closure(tmp_path, monkeypatch):
 
 def test_the_project_closures_hold_their_code_and_data():
     assert {"sim.analyzer", "sim.native", "sim.rig", "generator.core.frf"} <= set(store.module_closure("sim.measure"))
-    assert {"generator.codegen.render", "sim.tracking", "sim.emulator"} <= set(store.module_closure("sim.table3"))
+    assert {"generator.codegen.render", "sim.experiments.tracking", "sim.boards.emulator"} <= set(store.module_closure("sim.experiments.table3"))
     assert "generator.design.hinf" in store.module_closure("generator.design.suite")
 
 

@@ -1,6 +1,6 @@
 """The supervisor end to end: Textual Pilot against an emulated board over a pty (issue 7).
 
-The board is the real-time emulator (sim.realtime) when it is present, else the stand-in of
+The board is the real-time emulator (sim.boards.realtime) when it is present, else the stand-in of
 testsupport.board (the same generated firmware and C rig, paced by a thread).  Each test runs
 the app headless and waits on what the operator would see.
 """

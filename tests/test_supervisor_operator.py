@@ -245,7 +245,7 @@ def test_a_slow_board_is_shown_slow_not_failing():
 
 
 def _qemu_missing() -> str | None:
-    from sim import pil
+    from sim.boards import pil
     return pil.missing_tools()
 
 

@@ -4,9 +4,9 @@ import json
 import pytest
 
 from generator.cli import main
-from sim.table3 import METRIC_KEYS, table3_cases
+from sim.experiments.table3 import METRIC_KEYS, table3_cases
 from generator.reference.controllers import BASELINE
-from sim.tracking import TrackingCase, run_case
+from sim.experiments.tracking import TrackingCase, run_case
 
 
 def test_track_json_has_the_six_metrics(default_suite_file, capsys):

@@ -11,9 +11,9 @@ import pytest
 from generator.core.paper import TABLE3
 from sim import verdicts
 from sim.campaign.verify import CORNERS
-from sim.emulator import run_case_c
+from sim.boards.emulator import run_case_c
 from sim.rigparams import load_rig
-from sim.tracking import TrackingCase
+from sim.experiments.tracking import TrackingCase
 
 pytestmark = pytest.mark.acceptance
 

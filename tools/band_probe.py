@@ -23,9 +23,9 @@ import pyarrow.parquet as pq
 
 from generator.core.suitefile import band_of, band_suite, bands, load_suite
 from sim.conditions import condition_model, sensed
-from sim.emulator import run_case_c
+from sim.boards.emulator import run_case_c
 from sim.rigparams import load_rig
-from sim.tracking import TrackingCase
+from sim.experiments.tracking import TrackingCase
 
 KEYS = ("hydraulics_p_supply", "hydraulics_beta", "actuator_mass", "actuator_b_viscous")
 FULL = ("fb", "rc", "ff")

@@ -2,7 +2,7 @@
 
     nice .venv/bin/python tools/camming_eval.py --suite build/suite.json [--out build/camming] [--engine c-f32]
 
-Runs F (seed 0, default rig) through `sim.emulator.run_master_case_c` / `MasterRun` on the build
+Runs F (seed 0, default rig) through `sim.boards.emulator.run_master_case_c` / `MasterRun` on the build
 that ships (--engine c-f32, the float32 generic-f32 build the Cortex-M4F runs bit for bit; c: the
 double host build):
 the speed sweep 250-900 r/min in 50 r/min steps at full and 1/10 scale, the +-2 % ripple at
@@ -28,8 +28,8 @@ TARGETS = {"c-f32": "generic-f32", "c": "host"}
 
 def measure(suite: dict, controller: str = "F", engine: str = "c-f32") -> dict:
     from generator.core.master import constant, parse_master
-    from sim.emulator import MasterRun, run_master_case_c
-    from sim.tracking import TrackingCase
+    from sim.boards.emulator import MasterRun, run_master_case_c
+    from sim.experiments.tracking import TrackingCase
 
     target = TARGETS[engine]
     out: dict = {"controller": controller, "engine": engine, "sweep": [], "ripple": [], "ramp": {}}

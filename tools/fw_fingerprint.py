@@ -2,13 +2,13 @@
 that must not change a number (issue 27 item 4), and compare the two JSON files.
 
 What it records, on the suite designed from the default rig (seed 0) and the default cam:
-  * through the C emulator (sim.emulator.run_case_c, double host build): the Table III metrics
+  * through the C emulator (sim.boards.emulator.run_case_c, double host build): the Table III metrics
     and the SHA-256 of the recorded error trace (float64 bytes) of F x1 fb+rc+ff, A x0.5 fb+rc+ff,
     C x1 fb+rc, E x0.1 fb+rc+ff;
   * a switching schedule F -> A -> F on the host firmware around the Python rig, one tick at a
     time (tests/test_firmware_switch_rig.py's schedule, shortened): SHA-256 of e and of v_3m;
-  * the float32 generic-f32 build (sim.pil.float32_host_case) on F x1: its Table III metrics;
-  * the QEMU lock-step PIL (sim.pil.run_case_pil) on F x1 with 10 settling cycles: SHA-256 of the
+  * the float32 generic-f32 build (sim.boards.pil.float32_host_case) on F x1: its Table III metrics;
+  * the QEMU lock-step PIL (sim.boards.pil.run_case_pil) on F x1 with 10 settling cycles: SHA-256 of the
     target's commands and of its error trace (skipped, and said so, without the ARM tools).
 
     HYDRACAM_CACHE=build/cache nice -n 10 .venv/bin/python tools/fw_fingerprint.py --out before.json
@@ -53,8 +53,8 @@ def suite_at(path: Path) -> dict:
 
 
 def emulator_cases(suite: dict) -> dict:
-    from sim.emulator import run_case_c
-    from sim.tracking import TrackingCase
+    from sim.boards.emulator import run_case_c
+    from sim.experiments.tracking import TrackingCase
     out = {}
     for name, scale, plugins in EMU_CASES:
         case = TrackingCase(name, scale, plugins)
@@ -101,8 +101,8 @@ def switching(suite: dict, tmp: Path) -> dict:
 
 
 def float32_case(suite: dict) -> dict:
-    from sim.pil import float32_host_case
-    from sim.tracking import TrackingCase
+    from sim.boards.pil import float32_host_case
+    from sim.experiments.tracking import TrackingCase
     case = TrackingCase("F", 1.0)
     res = float32_host_case(suite, case)
     print(f"  float32 {case.label()}: {res['metrics']}", file=sys.stderr, flush=True)
@@ -110,8 +110,8 @@ def float32_case(suite: dict) -> dict:
 
 
 def pil_case(suite: dict) -> dict:
-    from sim import pil
-    from sim.tracking import TrackingCase
+    from sim.boards import pil
+    from sim.experiments.tracking import TrackingCase
     why = pil.missing_tools()
     if why:
         return {"skipped": why}

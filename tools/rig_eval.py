@@ -3,7 +3,7 @@
 For one rig TOML and one measurement seed it runs the real pipeline, in order:
 `hydracam measure --rig R --seed S`, `hydracam design` (reads only the FRF file),
 `hydracam validate --rig R --seed S`, then the Table III proper cells at full and 1/10 scale
-(`sim.table3.run_table3_cases`, the code `hydracam table3` runs, without the baseline and the
+(`sim.experiments.table3.run_table3_cases`, the code `hydracam table3` runs, without the baseline and the
 ablations, which no criterion reads), and prints the criteria as one table with a verdict each.
 The cells run on the float32 build the target runs (`--engine c-f32`, default: what ships), or
 the double host build (`c`) or the Python reference loop (`python`) for comparison.
@@ -46,7 +46,7 @@ def run_pipeline(rig: Path, seed: int, out: Path, reuse: bool, jobs: int | None,
     if not (reuse and val.exists()):
         hydracam("validate", "--suite", str(suite), "--rig", str(rig), "--seed", str(seed), "--out", str(val), *j)
     if not (reuse and t3.exists()):
-        from sim.table3 import run_table3_cases, table3_cases
+        from sim.experiments.table3 import run_table3_cases, table3_cases
         print(f"$ table3 cells A-F at full and 1/10 scale (rig {rig}, seed {seed})", flush=True)
         cases = [c for c in table3_cases(list(NAMES), (1.0, 0.1), seed) if c.controller in NAMES
                  and c.plugins == ("fb", "rc", "ff")]
@@ -145,7 +145,7 @@ def main(argv=None) -> int:
     ap.add_argument("--reuse", action="store_true", help="keep stage outputs that already exist")
     ap.add_argument("--margins", default="", metavar="NAMES",
                     help="also print, for these controllers (e.g. AF), the gain factor at which a step of "
-                         "0.1/0.5/1.5/4 mm goes unstable (sim.rig_margin)")
+                         "0.1/0.5/1.5/4 mm goes unstable (sim.experiments.rig_margin)")
     args = ap.parse_args(argv)
     rig = Path(args.rig).resolve()
     if any(n not in NAMES for n in args.margins):
@@ -171,7 +171,7 @@ def main(argv=None) -> int:
         mark = "" if ok is None else ("  holds" if ok else "  MISSES")
         print(f"  {name:<{w}}  {value}{mark}")
     if args.margins:
-        from sim.rig_margin import format_margins, margin_table
+        from sim.experiments.rig_margin import format_margins, margin_table
         params = load_rig(rig)
         print("  step gain margins (controller gain x g until the step is unstable):")
         for n in args.margins:

@@ -3,7 +3,7 @@
 Stage 1 (this script): N rigs drawn by a scrambled Sobol sequence (scipy.stats.qmc, seeded) over
 every large-signal parameter in STUDY_RANGES (log-uniform where the range spans more than a factor
 2), each rig's FRF family at the paper's six amplitudes measured by the analyzer on the
-noise-free model (sim.calibrate.model_frf, the 64-point 1-500 Hz grid), scored on what the
+noise-free model (sim.experiments.calibrate.model_frf, the 64-point 1-500 Hz grid), scored on what the
 paper's Sec. II states:
 
   peaks_grow      the magnitude peak does not fall as the amplitude grows (every step), and
@@ -94,7 +94,7 @@ def scores(freqs: np.ndarray, h: np.ndarray) -> dict[str, float | bool]:
 
 def stage1_task(index: int, u: list[float]) -> dict:
     from sim.analyzer import SweepSettings, frequency_grid
-    from sim.calibrate import model_frf
+    from sim.experiments.calibrate import model_frf
     from sim.rigparams import load_rig
     vals = values_of(np.array(u))
     rig = load_rig().with_values(**vals)

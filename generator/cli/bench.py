@@ -73,7 +73,7 @@ def bench_calibration(frf_path: Path, quick: bool) -> dict:
     if quick:
         return {"name": name, "unit": "s (2 workers)", "skipped": "--quick: run `hydracam bench` for it"}
     from generator.core.frf import read_csv
-    from sim.calibrate import FREE_AUTO, calibrate
+    from sim.experiments.calibrate import FREE_AUTO, calibrate
     from sim.rigparams import load_rig
     frf = read_csv(frf_path)
     t0 = time.perf_counter()
@@ -109,7 +109,7 @@ def _suite_for_bench(work: Path, quick: bool) -> tuple[Path, dict]:
 
 def bench_pipeline(suite_path: Path, times: dict, quick: bool) -> list[dict]:
     """Wall time of measure, design and table3 on 2 workers (one run each: minutes-long stages)."""
-    from sim.table3 import run_table3_cases, table3_cases
+    from sim.experiments.table3 import run_table3_cases, table3_cases
     from generator.core.suitefile import load_suite
 
     rows = []
@@ -134,7 +134,7 @@ def bench_pipeline(suite_path: Path, times: dict, quick: bool) -> list[dict]:
 def bench_closed_loop(suite_path: Path, runs: int, quick: bool) -> list[dict]:
     """Cam tracking, F with all plug-ins: Python reference loop and the generated C emulator,
     timed alternately in the same run so their ratio compares like with like."""
-    from sim.tracking import TrackingCase, run_case
+    from sim.experiments.tracking import TrackingCase, run_case
     from generator.core.suitefile import load_suite
 
     suite = load_suite(suite_path)
@@ -142,7 +142,7 @@ def bench_closed_loop(suite_path: Path, runs: int, quick: bool) -> list[dict]:
     case = TrackingCase("F", 1.0, ("fb", "rc", "ff"), settle_cycles=settle)
     sim_s = (settle + 5) * 200 * TICK_S
     try:
-        from sim.emulator import run_case_c
+        from sim.boards.emulator import run_case_c
         run_case_c(suite, case)                           # build and cache the library first
     except ImportError as exc:
         run_case_c = None
@@ -254,7 +254,7 @@ def ack_latency_s(suite_path: Path, n: int = 10) -> list[float]:
     supervisor sees it: from the write to the decoded ACK with the same sequence number."""
     import serial
 
-    from sim.realtime import RealtimeEmulator
+    from sim.boards.realtime import RealtimeEmulator
     from generator.core import wire as protocol
     from generator.core.suitefile import load_suite
     out = []
@@ -313,7 +313,7 @@ def run_bench(quick: bool = False, work: Path | None = None) -> dict:
     rows += bench_closed_loop(suite_path, runs, quick)
     model = firmware_model(suite_path)
     rows += bench_firmware(model, work)
-    from sim.pil import bench_rows as pil_rows      # the emulated Cortex-M4 (hydracam pil)
+    from sim.boards.pil import bench_rows as pil_rows      # the emulated Cortex-M4 (hydracam pil)
     rows += pil_rows(model, quick)
     rows += bench_supervisor(suite_path, model, work, runs, quick)
     rows += bench_pipeline(suite_path, times, quick)

@@ -5,7 +5,7 @@
 
 Prints each fitted parameter's estimate and standard error, the groups the data cannot separate,
 and the residual per amplitude against the file's standard error; writes a rig TOML that every
-command's --rig accepts (sim.calibrate).
+command's --rig accepts (sim.experiments.calibrate).
 """
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def read_frf(path: Path):
 
 def run(args: argparse.Namespace) -> int:
     from generator.core.progress import Progress
-    from sim.calibrate import (CalibrationInputError, calibrate, identifiable, parse_free, rig_toml,
+    from sim.experiments.calibrate import (CalibrationInputError, calibrate, identifiable, parse_free, rig_toml,
                                write_atomic)
     from sim.rigparams import load_rig
     path = Path(args.frf)

@@ -68,7 +68,7 @@ def _cam_points(prof) -> int:
     from generator.core.master import ticks_per_rev
     if whole_ticks(prof):
         return int(round(ticks_per_rev(prof.rpm0)))
-    from sim.emulator import DENSE_TABLE_N
+    from sim.boards.emulator import DENSE_TABLE_N
     return DENSE_TABLE_N
 
 
@@ -118,7 +118,7 @@ def tracking_case(args, suite: dict, missing: str):
     options (--controller, --scale, --plugins, --seed, --rpm, --settle-cycles); `missing` is the
     message when --controller is absent."""
     from generator.reference.controllers import parse_plugins
-    from sim.tracking import TrackingCase
+    from sim.experiments.tracking import TrackingCase
 
     if not getattr(args, "controller", None):
         raise InputError(missing)

@@ -94,7 +94,7 @@ def _design(args, frf, out: Path, prog: StageProgress):
 
 def _validate(args, out: Path, prog: StageProgress):
     from generator.core import store
-    from sim.validate_suite import validate_suite
+    from sim.experiments.validate_suite import validate_suite
 
     prog.start("validate", "measured sensitivity (Table I col. 2) and step responses (Table II)")
     suite = json.loads((out / "suite.json").read_text())
@@ -167,7 +167,7 @@ def firmware_size(tree: Path, target: str) -> dict:
 
 def _table3(args, doc, out: Path, prog: StageProgress) -> dict:
     from generator.core import store
-    from sim.table3 import run_table3_cases, table3_cases, write_traces
+    from sim.experiments.table3 import run_table3_cases, table3_cases, write_traces
 
     prog.start("table3", f"six controllers x five scales, baseline, ablations ({args.engine} engine)")
     cases = table3_cases(list(doc["controllers"]), (0.1, 0.3, 0.5, 0.75, 1.0), args.seed)

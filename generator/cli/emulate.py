@@ -1,8 +1,8 @@
 """`hydracam emulate`: the generated firmware against the rig model, in batch or in real time.
 
---batch runs one cam-tracking case entirely in C (sim.emulator) and prints the same metrics as
+--batch runs one cam-tracking case entirely in C (sim.boards.emulator) and prints the same metrics as
 `hydracam track`, so the two engines can be compared line for line; --serve runs the board and
-rig paced to the wall clock behind a pty or loopback socket (sim.realtime) until SIGINT/SIGTERM.
+rig paced to the wall clock behind a pty or loopback socket (sim.boards.realtime) until SIGINT/SIGTERM.
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import threading
 
 
 def register(sub) -> None:
-    from sim.realtime import DEFAULT_BAUD
+    from sim.boards.realtime import DEFAULT_BAUD
     from .common import add_inputs
     from generator.reference.controllers import BASELINE
 
@@ -50,8 +50,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _batch(args, suite, params, cam) -> int:
-    from sim.emulator import run_case_c
-    from sim.table3 import METRIC_KEYS
+    from sim.boards.emulator import run_case_c
+    from sim.experiments.table3 import METRIC_KEYS
 
     from .common import master_profile, tracking_case, unstable_label, warn_cam, warn_saturation, whole_ticks
 
@@ -63,7 +63,7 @@ def _batch(args, suite, params, cam) -> int:
     if whole_ticks(master):
         res = run_case_c(suite, case, params, cam)
     else:                                   # a master profile, or a revolution of no whole number of ticks
-        from sim.emulator import run_master_case_c
+        from sim.boards.emulator import run_master_case_c
         res = run_master_case_c(suite, case, master, params, cam)
     warn_saturation(res, case.label())
     if res["engine"] == "c":
@@ -89,7 +89,7 @@ def _batch(args, suite, params, cam) -> int:
 
 
 def _serve(args, suite, params, cam) -> int:
-    from sim.realtime import RealtimeEmulator
+    from sim.boards.realtime import RealtimeEmulator
     from .common import board_options, scale
 
     names = board_options(args)

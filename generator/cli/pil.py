@@ -1,7 +1,7 @@
 """`hydracam pil`: the generated Cortex-M4F firmware on QEMU's mps2-an386 against the rig.
 
 Lock-step (default): one Table III case, the rig on the host and hc_step() on the emulated M4,
-one PIL frame each way per sample over the emulated UART1 (sim/pil.py); prints the metrics as
+one PIL frame each way per sample over the emulated UART1 (sim/boards/pil.py); prints the metrics as
 `track` / `emulate --batch` do, the agreement with the host build and the target's instruction
 count.  --free: the same image free-running (SysTick) with its telemetry on a pty, for
 `hydracam supervise --port PATH`, until Ctrl-C or --duration.
@@ -51,7 +51,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.pil import missing_tools
+    from sim.boards.pil import missing_tools
     from .common import read_inputs as _inputs
     suite, params, cam = _inputs(args)
     why = missing_tools()
@@ -66,9 +66,9 @@ def _say(msg: str) -> None:
 
 
 def _lockstep(args, suite, params, cam) -> int:
-    from sim import pil
-    from sim.emulator import run_case_c
-    from sim.table3 import METRIC_KEYS
+    from sim.boards import pil
+    from sim.boards.emulator import run_case_c
+    from sim.experiments.table3 import METRIC_KEYS
 
     from .common import tracking_case, unstable_label
 
@@ -156,7 +156,7 @@ def _lockstep(args, suite, params, cam) -> int:
 
 
 def _free(args, suite, params, cam) -> int:
-    from sim.pil import FreeRunningBoard
+    from sim.boards.pil import FreeRunningBoard
     from .common import board_options, scale as _scale
 
     names = board_options(args)
@@ -193,11 +193,11 @@ def _lockstep_master(args, suite, params, cam, case, master) -> int:
     """Lock-step PIL with a master profile (--master, or an --rpm of no whole number of ticks a
     revolution), against the emulator's generic-f32 build (the target's arithmetic) on the same
     profile: the metrics of both and their relative difference."""
-    from sim import pil
-    from sim.emulator import MasterRun
+    from sim.boards import pil
+    from sim.boards.emulator import MasterRun
     from sim.steady import settle_and_record
     from generator.core.metrics import PAPER_CYCLES, tracking_metrics
-    from sim.table3 import METRIC_KEYS
+    from sim.experiments.table3 import METRIC_KEYS
 
     timeout = pil.REPLY_TIMEOUT_S if args.reply_timeout is None else args.reply_timeout
     if not 0 < timeout <= 60:

@@ -88,7 +88,7 @@ class RunningEmulator:
 
 def start_emulator(suite_path=None, baud: float | None = None) -> RunningEmulator:
     try:
-        from sim.realtime import RealtimeEmulator
+        from sim.boards.realtime import RealtimeEmulator
     except ModuleNotFoundError as exc:
         raise InputError(f"--emulator: the real-time emulator is not available ({exc})") from None
     path = Path(suite_path) if suite_path else DEFAULT_SUITE

@@ -1,4 +1,4 @@
-"""`hydracam table3`: every Table III case in parallel (sim.table3), printed next to the paper's."""
+"""`hydracam table3`: every Table III case in parallel (sim.experiments.table3), printed next to the paper's."""
 from __future__ import annotations
 
 import argparse
@@ -33,7 +33,7 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     import time
 
-    from sim.table3 import run_table3_cases, table3_cases, write_traces
+    from sim.experiments.table3 import run_table3_cases, table3_cases, write_traces
     from generator.reporting.tables import format_table3
 
     suite, params, cam = read_inputs(args)
@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--scales: expected numbers like 0.1,0.3,1, got {args.scales!r}") from exc
     names = list(suite["controllers"])
     cases = table3_cases(names, scales, args.seed, args.rpm, args.settle_cycles)
-    from sim.table3 import whole_ticks
+    from sim.experiments.table3 import whole_ticks
     if not whole_ticks(args.rpm):           # any real speed in the range: the generated C only
         if args.engine == "python":
             raise InputError(f"--rpm {args.rpm:g}: a revolution of no whole number of ticks runs on --engine c or c-f32")

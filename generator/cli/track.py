@@ -27,7 +27,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.table3 import METRIC_KEYS, run_one
+    from sim.experiments.table3 import METRIC_KEYS, run_one
 
     suite, params, cam = read_inputs(args)
     case = tracking_case(args, suite, "--controller is required")
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     if whole_ticks(master):
         res = run_one(suite, case, params, cam, args.engine)
     else:
-        from sim.emulator import run_master_case_c
+        from sim.boards.emulator import run_master_case_c
         res = run_master_case_c(suite, case, master, params, cam)
     warn_saturation(res, case.label())
     if res["unstable"]:

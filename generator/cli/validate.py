@@ -1,4 +1,4 @@
-"""`hydracam validate`: Table I column 2 and Table II measured on the rig (sim.validate_suite)."""
+"""`hydracam validate`: Table I column 2 and Table II measured on the rig (sim.experiments.validate_suite)."""
 from __future__ import annotations
 
 import argparse
@@ -24,7 +24,7 @@ def run(args: argparse.Namespace) -> int:
     from generator.reporting.tables import format_tables
     from generator.core.suitefile import load_suite
     from sim.rigparams import load_rig
-    from sim.validate_suite import validate_suite
+    from sim.experiments.validate_suite import validate_suite
     suite = load_suite(args.suite)
     load_rig(args.rig)                                  # refuse a bad rig file before the workers start
     names = list(suite["controllers"])

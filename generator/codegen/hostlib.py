@@ -1,7 +1,7 @@
 """The one loader of a generated firmware library in this process (cffi ABI mode).
 
 Why one: every user (the host firmware of the tests and PIL checks, the emulator that closes it
-around the rig in sim/emulator.py) makes the same calls on a firmware instance: commands in, bytes
+around the rig in sim/boards/emulator.py) makes the same calls on a firmware instance: commands in, bytes
 out, signals, link counters, the board's names.  The firmware's state is a caller-owned instance
 (hc_t, hc_instance.h), so the library is loaded once and each FirmwareLib owns its own instance
 memory (hc_instance_size() bytes, allocated here): any number of instances run side by side in

@@ -1,7 +1,7 @@
 """Building a rendered firmware tree and measuring it: the one compile path, the one size parser.
 
 Every build of generated C goes through compile_shared (the host library of the tests, the
-emulator's library with the rig, sim/emulator.py), make() below (a rendered tree's own Makefile:
+emulator's library with the rig, sim/boards/emulator.py), make() below (a rendered tree's own Makefile:
 the board images, the demo) or the callgrind driver below; sizes are read by size_of only (the
 bench, the demo, the perf test).  Built host libraries are artefacts of the store
 (generator.core.store): stored_host_library.

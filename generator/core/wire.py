@@ -592,7 +592,7 @@ def unpack_payload(msg: Message, payload: bytes) -> tuple[dict, list[dict]]:
     return values, records
 
 
-# --- processor-in-the-loop link (hydracam pil; sim/pil.py and firmware_templates/hc_hal_qemu.c.j2) ---
+# --- processor-in-the-loop link (hydracam pil; sim/boards/pil.py and firmware_templates/hc_hal_qemu.c.j2) ---
 # A second link, beside the telemetry one: the host's rig model <-> the target's HAL, one frame each
 # way per 0.5 ms sample, on the emulated board's UART1.  Same framing, CRC and CRC_EXTRA as above;
 # its own message table (PIL_MESSAGES), so the telemetry link's LAYOUT_HASH is unchanged.

@@ -101,7 +101,7 @@ def scale_key(s: float) -> str:
 
 def deterministic(doc: dict, val: dict, t3_rows: list[dict]) -> dict:
     """Tables I-III from a suite, its validation and Table III rows (as table3.json holds them)."""
-    from sim.validate import SENSITIVITY_AMPLITUDES_MM
+    from sim.experiments.validate import SENSITIVITY_AMPLITUDES_MM
 
     from .tables import is_table3_cell
     t1, t2 = {}, {}

@@ -121,7 +121,7 @@ def nominal_sensitivity(entry: dict, f_hz) -> np.ndarray:
 
 def inv_wp(entry: dict, f_hz, dt=DT_S) -> np.ndarray:
     """1/|W_p| of eq. (15) at physical frequency f_hz, through the design's w-plane map."""
-    from sim.validate_suite import wp_magnitude
+    from sim.experiments.validate_suite import wp_magnitude
     return 1.0 / wp_magnitude(entry["break_frequency_rad_s"], dt)(f_hz)
 
 
@@ -441,7 +441,7 @@ def fig_snom(out: Path, doc: dict, names=("A", "F")) -> FigureRecord:
 
 
 def _trace(traces, key: str):
-    """One run's recorded error (m) from table3_traces.npz (sim.table3.trace_key), or None."""
+    """One run's recorded error (m) from table3_traces.npz (sim.experiments.table3.trace_key), or None."""
     return None if traces is None or key not in traces.files else np.asarray(traces[key])
 
 
@@ -449,7 +449,7 @@ def fig9_pure_rc(out: Path, traces, n_rev: int = 200, rows=None) -> FigureRecord
     from generator.reference.controllers import BASELINE
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 3.4))
-    from sim.table3 import trace_key
+    from sim.experiments.table3 import trace_key
     e = _trace(traces, trace_key({"controller": BASELINE, "scale": 1.0, "plugins": ["rc"]}))
     if e is not None:
         e = e.reshape(-1, n_rev) * 1e6
@@ -476,7 +476,7 @@ def _metrics_label(rows, controller: str, plugins: str) -> str:
 
 
 def fig10_errors(out: Path, traces, names=("A", "F"), n_rev: int = 200, rows=None) -> FigureRecord:
-    from sim.table3 import trace_key
+    from sim.experiments.table3 import trace_key
     plt = _plt()
     fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.8 * len(names) + 0.4), sharex=True,
                              sharey=True, squeeze=False)

@@ -56,7 +56,7 @@ def table1_md(doc: dict, val: dict | None) -> str:
 
 
 def table2_md(val: dict) -> str:
-    from sim.validate import STEP_AMPLITUDES_MM
+    from sim.experiments.validate import STEP_AMPLITUDES_MM
     from generator.core.paper import TABLE2 as PAPER_TABLE2
     names = list(val)
     rows = []

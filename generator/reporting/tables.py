@@ -24,7 +24,7 @@ def table_i(doc: dict) -> str:
 
 def format_tables(results: dict) -> str:
     names = list(results)
-    from sim.validate import SENSITIVITY_AMPLITUDES_MM
+    from sim.experiments.validate import SENSITIVITY_AMPLITUDES_MM
 
     lines = ["Table I, column 2: largest reference amplitude of the contiguous range meeting condition (11)",
              "on the rig from the designed range's smallest amplitude; then max |W_p S| at each amplitude (* fails)",

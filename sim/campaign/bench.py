@@ -29,8 +29,8 @@ b_viscous = {{ dist = "uniform", kind = "relative", low = 0.9, high = 1.1 }}
 def bench_campaign(suite_path: Path, work: Path, quick: bool) -> list[dict]:
     import shutil
 
-    from .runner import run_campaign
-    from .spec import load_campaign
+    from sim.campaign.runner import run_campaign
+    from sim.campaign.spec import load_campaign
 
     samples = 2 if quick else 10
     path = Path(work) / "campaign-bench.toml"

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtr, ndtri
 
-from .spec import Campaign, Dist
+from sim.campaign.spec import Campaign, Dist
 
 NOISE_STREAM = "noise_seed"
 

@@ -24,9 +24,9 @@ from pathlib import Path
 from generator.core.errors import InputError
 from generator.core.progress import Progress
 
-from .draw import Case, all_cases
-from .spec import Campaign
-from .store import METRICS, SIZES, Store
+from sim.campaign.draw import Case, all_cases
+from sim.campaign.spec import Campaign
+from sim.campaign.store import METRICS, SIZES, Store
 
 
 def _payload(payload: dict) -> dict:
@@ -36,9 +36,9 @@ def _payload(payload: dict) -> dict:
 
 def run_case_task(payload: dict, case: dict) -> dict:
     """One case on the C engine (as `hydracam emulate --batch`): the row to store."""
-    from sim.emulator import run_case_c
+    from sim.boards.emulator import run_case_c
     from sim.rigparams import RigParams
-    from sim.tracking import TrackingCase
+    from sim.experiments.tracking import TrackingCase
 
     row = {"case": case["index"], "sample": case["sample"], "controller": case["controller"],
            "scale": case["scale"], "noise_seed": case["noise_seed"], **dict(case["values"]),
@@ -152,7 +152,7 @@ def prebuild(inp: Inputs, c: Campaign) -> None:
     """Compile the firmware + rig library of each scale once, before the workers start (on one
     machine they share the artefact store's emu entries; workers elsewhere build their own on first
     use)."""
-    from sim.emulator import case_library
+    from sim.boards.emulator import case_library
     target = inp.payload.get("target", "host")
     for suite in [b["suite"] for b in inp.payload.get("bands", [])] or [inp.suite]:
         for scale in c.scales:

@@ -180,7 +180,7 @@ def load_campaign(path: str | Path) -> Campaign:
     from generator.core.cam import PAPER_SCALES, points_per_rev
 
     from generator.reference.controllers import PLUGIN_NAMES
-    from sim.emulator import SUPERVISION
+    from sim.boards.emulator import SUPERVISION
 
     path = Path(path)
     try:

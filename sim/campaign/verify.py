@@ -68,8 +68,8 @@ def corner_rows(suite: dict, rig, cam, scales, rpm: float, controller: str = PAP
     "in_spec" says whether the corner lies inside the spec's ranges (dists; None: all do)."""
     from generator.core.suitefile import band_of, band_suite, bands
     from sim.conditions import condition_model, label as cond_label, sensed
-    from sim.emulator import run_case_c
-    from sim.tracking import TrackingCase
+    from sim.boards.emulator import run_case_c
+    from sim.experiments.tracking import TrackingCase
 
     rows = []
     band_list = bands(suite) if suite.get("bands") else []
@@ -168,10 +168,10 @@ def verify_suite(suite_path, spec_path=None, out_dir=None, samples: int | None =
     verification document (see the module docstring)."""
     from generator.core.errors import InputError
 
-    from .runner import prepare, run_campaign
-    from .spec import load_campaign
-    from .store import Store
-    from .summary import summarize, write_report
+    from sim.campaign.runner import prepare, run_campaign
+    from sim.campaign.spec import load_campaign
+    from sim.campaign.store import Store
+    from sim.campaign.summary import summarize, write_report
 
     suite_path = Path(suite_path)
     spec_path = Path(spec_path) if spec_path else DEFAULT_SPEC
@@ -220,8 +220,8 @@ def band_groups(table, manifest: dict, inp) -> list[dict]:
     campaign's groups (controller x scale) over those rigs; rigs outside every band last."""
     import numpy as np
 
-    from .runner import case_band
-    from .summary import summarize
+    from sim.campaign.runner import case_band
+    from sim.campaign.summary import summarize
     params = manifest["parameters"]
     cols = {p: table.column(p).to_pylist() for p in params}
     names = []

@@ -44,7 +44,7 @@ hc_t *hc_emu_firmware(hc_emu_t *e);
 /* Reset firmware (hc_init) and rig (hc_rig_init with seed); master at angle 0. */
 void hc_emu_init(hc_emu_t *e, const hc_rig_params *p, uint64_t seed, uint32_t master_step, uint32_t master_cpr);
 
-/* Closed-loop tracking for up to n ticks, mirroring sim.closedloop.run_loop: per tick k the
+/* Closed-loop tracking for up to n ticks, mirroring sim.experiments.closedloop.run_loop: per tick k the
  * firmware reads y[k] (the encoder after tick k-1), computes v_3m[k], then the rig advances one
  * period.  Records r[k], y[k] (firmware signals) and v[k] (any array may be NULL).  Stops after
  * tick k when the new encoder reading is not finite, differs from r_next[k] by more than

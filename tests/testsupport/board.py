@@ -1,14 +1,14 @@
-"""The board for the supervisor tests (shared set-up, not a test module): the real-time emulator (sim.realtime) on a pty symlink.
+"""The board for the supervisor tests (shared set-up, not a test module): the real-time emulator (sim.boards.realtime) on a pty symlink.
 
 `start_board()` returns what the app tests need; `cut(s)` pulls the cable: the emulator is
 stopped (its pty vanishes, as a USB-serial board unplugged) and a fresh one is started after s
 seconds at the same symlink (plugged back in: the board restarts from sample 0).  No tests here.
 
 The PtyBoard below is the stand-in the supervisor was first developed against, kept as the
-fallback for a checkout without sim/realtime.py:
+fallback for a checkout without sim/boards/realtime.py:
 
 Why: the supervisor was developed while the real-time emulator was being written; this thread
-paces sim.emulator.Emulator (the generated firmware closed around the C rig model) at 2 kHz and
+paces sim.boards.emulator.Emulator (the generated firmware closed around the C rig model) at 2 kHz and
 moves its UART bytes through a pty pair, which is what the real-time emulator does.  `cut(s)`
 pulls the cable: nothing moves either way for s seconds.  No tests here.
 """
@@ -22,7 +22,7 @@ import tty
 
 def make_emulator(names=("A", "C", "F")):
     from testsupport.fw_fixtures import make_suite
-    from sim.emulator import Emulator, case_library
+    from sim.boards.emulator import Emulator, case_library
     from sim.rigparams import load_rig
 
     suite = make_suite(names)
@@ -106,7 +106,7 @@ def start_board(suite_path=None, controllers=("A", "C", "F")) -> _Board:
     suite_path: a designed suite (the default rig's, so its controllers track the default rig);
     without it, the hand-made test suite of fw_fixtures."""
     try:
-        import sim.realtime  # noqa: F401
+        import sim.boards.realtime  # noqa: F401
     except ModuleNotFoundError:
         return _start_pty_board()
     import json

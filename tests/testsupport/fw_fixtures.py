@@ -86,7 +86,7 @@ M_PER_COUNT = 0.6e-6
 
 
 def reference_controller(model_ctrl, suite_ctrl: dict, u_limit_m: float = 0.02):
-    """sim.closedloop.ReferenceController built from the same suite record the C was made from."""
+    """sim.experiments.closedloop.ReferenceController built from the same suite record the C was made from."""
     from generator.reference.blocks import RepetitiveController
     from generator.design.repetitive import RepetitiveDesign
     from generator.design.zpetc import ZpetcDesign

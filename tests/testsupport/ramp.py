@@ -24,10 +24,10 @@ def board_for(measurement_seed: int, default_suite_file, tmp_dir) -> tuple:
         return _BOARDS[measurement_seed]
     from generator.core.suitefile import load_suite, write_suite
     from generator.design.suite import build_suite
-    from sim import emulator as em
+    from sim.boards import emulator as em
     from sim.measure import measure_rig
     from sim.rigparams import load_rig
-    from sim.validate_suite import validate_suite
+    from sim.experiments.validate_suite import validate_suite
     params = load_rig()
     if measurement_seed == 0:
         path = default_suite_file
@@ -57,7 +57,7 @@ def run_ramp(board, first_command: bytes, seed: int = 0) -> dict:
     the link read after each: the chunks that carry a command or its ACK (the first two, each
     command's and the one after it) one by one from here, the runs of chunks between them in one
     C call each (Emulator.track_cam: the same calls in the same order, without Python per chunk)."""
-    from sim import emulator as em
+    from sim.boards import emulator as em
     lib, model, params, cam = board
     emu = em.Emulator(lib, params, seed=seed, n_per_rev=cam.n)
     emu.command(first_command)

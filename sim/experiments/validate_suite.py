@@ -15,7 +15,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from generator.core.progress import Progress
-from .validate import SENSITIVITY_AMPLITUDES_MM, STEP_AMPLITUDES_MM
+from sim.experiments.validate import SENSITIVITY_AMPLITUDES_MM, STEP_AMPLITUDES_MM
 
 
 def wp_magnitude(break_rad_s: float, dt: float):
@@ -32,7 +32,7 @@ def validate_controller(entry: dict, params, seed: int = 0, sensitivity_mm=SENSI
                         steps_mm=STEP_AMPLITUDES_MM, freqs_hz=None) -> dict:
     """Both measurements for one suite entry (the paper's amplitudes by default; fewer for a
     quick run, e.g. the report's test)."""
-    from .validate import max_allowable_amplitude, step_response, step_rms_differences
+    from sim.experiments.validate import max_allowable_amplitude, step_response, step_rms_differences
 
     dt = entry["kfb_z"]["dt"]
     best, detail = max_allowable_amplitude(params, entry["kfb_sos"],
@@ -52,7 +52,7 @@ def _worker(job):
     suite_path, name, rig_path, seed = job
     from generator.core.suitefile import load_suite
 
-    from .rigparams import load_rig
+    from sim.rigparams import load_rig
     suite = load_suite(suite_path)
     return name, validate_controller(suite["controllers"][name], load_rig(rig_path), seed)
 
@@ -61,8 +61,8 @@ def validation_key(entry: dict, params, seed: int) -> str:
     """Store key of one controller's validation: its suite entry, the rig (file and values), the
     seed and the source digest of the validation code."""
     from generator.core import store
-    from .measure import rig_key
-    return store.digest("validation", entry, rig_key(params), int(seed), store.source_digest("sim.validate_suite"))
+    from sim.measure import rig_key
+    return store.digest("validation", entry, rig_key(params), int(seed), store.source_digest("sim.experiments.validate_suite"))
 
 
 def validate_suite(suite_path, names, rig_path=None, seed=0, jobs=None, show_progress=True,
@@ -74,7 +74,7 @@ def validate_suite(suite_path, names, rig_path=None, seed=0, jobs=None, show_pro
     from generator.core import store
     from generator.core.suitefile import load_suite
 
-    from .rigparams import load_rig
+    from sim.rigparams import load_rig
     suite, params = load_suite(suite_path), load_rig(rig_path)
     keys = {n: validation_key(suite["controllers"][n], params, seed) for n in names}
     reuse = reuse and store.reuse_enabled()

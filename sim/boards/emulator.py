@@ -1,6 +1,6 @@
 """Host emulator, batch mode: the generated firmware closed around the rig model, all in C.
 
-Why: the Python reference loop (sim.tracking.run_case) checks the *design*; this checks the
+Why: the Python reference loop (sim.experiments.tracking.run_case) checks the *design*; this checks the
 *generated code* against the same nonlinear rig, with the firmware reading its inputs through
 its HAL exactly as on the board (encoder counts, master angle counts) and the loop running in C
 (one cffi call per run, no Python per sample).  The two must agree on every Table III metric.
@@ -41,14 +41,14 @@ import numpy as np
 
 from generator.codegen.hostlib import FirmwareLib
 from generator.core.errors import InputError
-from .rig import c_rig_params
-from .native import CSRC, compiler, header_cdef
+from sim.rig import c_rig_params
+from sim.native import CSRC, compiler, header_cdef
 
-PROJECT = Path(__file__).resolve().parents[1]
+PROJECT = Path(__file__).resolve().parents[2]
 EMU_C = ["emu_loop.c", "rig.c"]
 EMU_H = ["emu_loop.h", "rig.h"]
 EMU_WARN = ["-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
-DIVERGENCE_M = 0.02                 # sim.closedloop.run_loop's default bound
+DIVERGENCE_M = 0.02                 # sim.experiments.closedloop.run_loop's default bound
 MASTER_COUNTS_PER_TICK = 64         # master_cpr = 64 N: 12800 at 600 r/min, the board's encoder
 REASONS = {1: "|error| > 20 mm", 2: "end stop hit", 3: "|error| > 20 mm"}
 
@@ -108,7 +108,7 @@ def library_key(model: dict, target: str, config: dict) -> str:
     source digest of the code that renders and compiles it (templates, rig and loop C included)."""
     from generator.core import store
     return store.digest("emu-library", model, {"target": target, "config": config},
-                        store.source_digest("sim.emulator"))
+                        store.source_digest("sim.boards.emulator"))
 
 
 @lru_cache(maxsize=32)
@@ -167,7 +167,7 @@ class Emulator(FirmwareLib):
     and read_tx() what the board's UART would send (generator.codegen.hostlib.FirmwareLib)."""
 
     def __init__(self, lib_path, rig_params=None, seed: int = 0, n_per_rev: int = 200):
-        from .rigparams import load_rig
+        from sim.rigparams import load_rig
         self.params = rig_params or load_rig()
         from generator.codegen.hostlib import load_library, new_instance
         ffi = _ffi(_cdef(Path(lib_path).parent))
@@ -239,7 +239,7 @@ class Emulator(FirmwareLib):
 
     def saturation(self) -> dict:
         """Share of the ticks since reset with the rig saturated (sim.verdicts.saturation_shares)."""
-        from .verdicts import saturation_shares
+        from sim.verdicts import saturation_shares
         return saturation_shares(self.lib.hc_emu_rig(self.emu).sat)
 
     @property
@@ -336,7 +336,7 @@ def firmware_case_plugins(suite: dict, case, also: str = "", after: str = "") ->
 
 def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None,
                supervision: str = "reference", target: str = "host") -> dict:
-    """sim.tracking.run_case, with the generated firmware in C instead of the Python controller.
+    """sim.experiments.tracking.run_case, with the generated firmware in C instead of the Python controller.
 
     Returns the same {"metrics", "unstable", "reason", "error_m"} plus "engine" ("c", or
     "python" for the baseline RC0, which the firmware does not carry), the run's simulated
@@ -347,11 +347,11 @@ def run_case_c(suite: dict, case, rig_params=None, cam_profile_m=None,
     from generator.core.cam import CamReference
     from generator.core.metrics import PAPER_CYCLES, tracking_metrics
 
-    from .rigparams import load_rig
-    from .steady import error_size, settle_and_record
+    from sim.rigparams import load_rig
+    from sim.steady import error_size, settle_and_record
     from generator.reference.controllers import BASELINE
-    from .tracking import case_prediction, run_case
-    from .verdicts import is_failed
+    from sim.experiments.tracking import case_prediction, run_case
+    from sim.verdicts import is_failed
 
     if case.controller == BASELINE:
         t0 = time.perf_counter()
@@ -473,7 +473,7 @@ class MasterRun:
                  target: str = "host", alt_profiles_m=()):
         from generator.core.master import ticks_per_rev
 
-        from .rigparams import load_rig
+        from sim.rigparams import load_rig
         self.params = rig_params or load_rig()
         plugins = firmware_case_plugins(suite, case)
         self.master = master
@@ -552,7 +552,7 @@ def run_master_case_c(suite: dict, case, master, rig_params=None, cam_profile_m=
     from generator.core.master import ticks_per_rev
     from generator.core.metrics import PAPER_CYCLES, tracking_metrics
 
-    from .steady import settle_and_record
+    from sim.steady import settle_and_record
     n_nom = ticks_per_rev(master.rpm0)
     if master.is_constant and abs(n_nom - round(n_nom)) < 1e-9 and interp is None:
         from dataclasses import replace

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from generator.core.frf import FrfSet
-from .rigparams import PARAMETERS, RigParams
+from sim.rigparams import PARAMETERS, RigParams
 
 # Large-signal parameters that shape the FRF family and are not known from a drawing or a
 # data sheet with certainty (`--free auto`).
@@ -79,8 +79,8 @@ def model_frf(params: RigParams, amplitudes_mm, freqs_hz) -> np.ndarray:
     """The analyzer's responses of the noise-free rig model at the given amplitudes and
     frequencies (each amplitude on a fresh rig, settled 50 ms at null first, as measure), with
     integrator scheme 2 whatever the rig file's (its error is within MODEL_REL, in sigma)."""
-    from .analyzer import SweepSettings, sweep_amplitude
-    from .rig import Rig
+    from sim.analyzer import SweepSettings, sweep_amplitude
+    from sim.rig import Rig
     quiet = params.with_values(lvdt_noise_rms=0.0, hydraulics_ripple_rel=0.0, **FIT_INTEGRATOR)
     out = np.empty((len(amplitudes_mm), len(freqs_hz)), dtype=complex)
     for i, a in enumerate(amplitudes_mm):
@@ -199,7 +199,7 @@ def calibrate(frf: FrfSet, start: RigParams, names, n_starts: int = 2, seed: int
     """Fit, on Dask (a LocalCluster unless scheduler), and analyse the best start."""
     lo, hi = bounds(start, names)
     z0s = starts(names, n_starts, seed, lo, hi)
-    from .campaign.runner import _client
+    from sim.campaign.runner import _client
     client, cluster = _client(scheduler, workers)
     try:
         futs = [client.submit(fit_one, frf, start, names, z0, max_nfev, key=f"hc-calib-{seed}-{j}", pure=False)

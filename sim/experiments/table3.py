@@ -20,7 +20,7 @@ from generator.core.errors import InputError
 from generator.core.progress import Progress
 
 from generator.reference.controllers import BASELINE
-from .tracking import TrackingCase
+from sim.experiments.tracking import TrackingCase
 
 METRIC_KEYS = ("max_um", "rms_um", "c2c_um", "max_std_um", "rms_std_um", "c2c_std_um")
 
@@ -40,7 +40,7 @@ def whole_ticks(rpm: float) -> bool:
 def run_one(suite, case: TrackingCase, params, cam, engine: str) -> dict:
     if engine in ("c", "c-f32"):
         try:
-            from .emulator import run_case_c, run_master_case_c
+            from sim.boards.emulator import run_case_c, run_master_case_c
         except ImportError as exc:                       # pragma: no cover - emulator is part of the package
             raise InputError(f"--engine {engine}: the emulator is unavailable ({exc})") from exc
         target = "generic-f32" if engine == "c-f32" else "host"
@@ -48,7 +48,7 @@ def run_one(suite, case: TrackingCase, params, cam, engine: str) -> dict:
             from generator.core.master import constant
             return run_master_case_c(suite, case, constant(case.rpm), params, cam, target=target)
         return run_case_c(suite, case, params, cam, target=target)
-    from .tracking import run_case
+    from sim.experiments.tracking import run_case
     return run_case(suite, case, params, cam)
 
 
@@ -77,7 +77,7 @@ def _worker(job):
     from generator.core.cam import load_cam_csv, points_per_rev
     from generator.core.suitefile import load_suite
 
-    from .rigparams import load_rig
+    from sim.rigparams import load_rig
 
     def build(tmp: Path) -> None:
         suite = load_suite(suite_path)
@@ -85,7 +85,7 @@ def _worker(job):
         if whole_ticks(case.rpm):
             cam = load_cam_csv(cam_path, points_per_rev(case.rpm)) if cam_path else None
         else:
-            from .emulator import DENSE_TABLE_N
+            from sim.boards.emulator import DENSE_TABLE_N
             cam = load_cam_csv(cam_path, DENSE_TABLE_N) if cam_path else None
         res = run_one(suite, case, params, cam, engine)
         err = res.pop("error_m", None)
@@ -114,10 +114,10 @@ def cell_key(suite: dict, case: TrackingCase, params, cam_path, engine: str) -> 
     the cam file's bytes, the engine and the source digest of the code that runs it."""
     from generator.core import store
     from generator.core.suitefile import content_hash
-    from .measure import rig_key
+    from sim.measure import rig_key
     cam = Path(cam_path).read_bytes() if cam_path else "synthesised cam"
     return store.digest("table3-cell", content_hash(suite), asdict(case), rig_key(params), cam, engine,
-                        store.source_digest("sim.table3"))
+                        store.source_digest("sim.experiments.table3"))
 
 
 def run_table3_cases(suite_path, cases, rig_path=None, cam_path=None, engine="python", jobs=None,
@@ -134,7 +134,7 @@ def run_table3_cases(suite_path, cases, rig_path=None, cam_path=None, engine="py
     from generator.core import store
     from generator.core.suitefile import load_suite
 
-    from .rigparams import load_rig
+    from sim.rigparams import load_rig
     suite, params = load_suite(suite_path), load_rig(rig_path)
     keys = [cell_key(suite, c, params, cam_path, engine) for c in cases]
     reuse = reuse and store.reuse_enabled()

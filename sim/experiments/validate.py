@@ -15,12 +15,12 @@ from typing import Callable
 
 import numpy as np
 
-from .analyzer import fundamental
+from sim.analyzer import fundamental
 from generator.reference.blocks import ReferenceController, SosFilter
-from .closedloop import run_loop
-from .rig import Rig
-from .rigparams import RigParams
-from .verdicts import step_verdict
+from sim.experiments.closedloop import run_loop
+from sim.rig import Rig
+from sim.rigparams import RigParams
+from sim.verdicts import step_verdict
 
 STEP_AMPLITUDES_MM = (0.1, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 SENSITIVITY_AMPLITUDES_MM = (0.15, 0.25, 0.4, 0.5, 0.7, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0)

@@ -4,7 +4,7 @@ behind a pseudo-terminal or a loopback TCP socket that carries exactly the board
 Programmatic use (tests, the supervisor)::
 
     from generator.core.suitefile import load_suite
-    from sim.realtime import RealtimeEmulator
+    from sim.boards.realtime import RealtimeEmulator
 
     emu = RealtimeEmulator(load_suite("build/suite.json"))          # port="pty" (default)
     emu.start()                       # builds (cached), starts the tick thread; returns at once
@@ -40,7 +40,7 @@ behind sees fresh data with a gap, and knows it (the sample index jumps).
 
 Why one module of more than 400 lines: the pacing loop, its two ports (pty, loopback TCP with
 the bounded queue above), the baud-derived decimation and the stats are one board; the ports
-share the loop's read/write/queued contract, and the pty's symlink handling is sim/ptylink.py.
+share the loop's read/write/queued contract, and the pty's symlink handling is sim/boards/ptylink.py.
 """
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ from dataclasses import dataclass, field
 from generator.core.errors import InputError
 from generator.core.timebase import SAMPLE_RATE_HZ, TICK_S
 
-from .ptylink import place_symlink, remove_symlink
+from sim.boards.ptylink import place_symlink, remove_symlink
 
 DEFAULT_BAUD = 921_600
 LINK_LOAD = 0.8                     # fraction of the link that telemetry may use
@@ -289,11 +289,11 @@ class RealtimeEmulator:
                  rpm: float = 600.0, scale: float = 1.0, port: str | None = "pty",
                  baud: float = DEFAULT_BAUD, seed: int = 0, controller: str | None = None,
                  chunk_s: float = 0.005, late_tolerance_s: float = 0.010):
-        from .rigparams import load_rig
+        from sim.rigparams import load_rig
         self.suite = suite
         self.rig_params = rig_params or load_rig()
         self.cam_profile_m, self.rpm, self.scale = cam_profile_m, float(rpm), float(scale)
-        from .emulator import controller_names
+        from sim.boards.emulator import controller_names
         self.controllers = controller_names(suite, controllers)     # the order generate uses
         if controller is not None and controller not in self.controllers:
             raise InputError(f"initial controller {controller!r} is not among {', '.join(self.controllers)}")
@@ -315,7 +315,7 @@ class RealtimeEmulator:
 
     # --- lifecycle ------------------------------------------------------------------------------
     def _build(self):
-        from . import emulator as em
+        from sim.boards import emulator as em
         from generator.codegen.render import DEFAULT_CONFIG
         table = em._cam_table(self.cam_profile_m, self.rpm)
         model = em.firmware_model(self.suite, table, self.controllers)

@@ -8,7 +8,7 @@ import numpy as np
 
 from generator.reference.blocks import ReferenceController
 
-from .rig import Rig
+from sim.rig import Rig
 
 
 @dataclass
@@ -33,7 +33,7 @@ def run_loop(rig: Rig, controller: ReferenceController, reference_m: np.ndarray,
     encoder0_m continues a run (the encoder_next_m of the previous record, rig and controller
     as it left them; k0 samples already run, for the time in the verdict); check_growth=False
     leaves the growing-error verdict to the caller."""
-    from .steady import growing_at_end
+    from sim.steady import growing_at_end
 
     ref = np.asarray(reference_m, float)
     p = controller.preview

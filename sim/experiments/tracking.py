@@ -9,10 +9,10 @@ from generator.core.metrics import PAPER_CYCLES, tracking_metrics
 
 from generator.reference.controllers import BASELINE
 
-from .closedloop import LoopRecord, run_loop
+from sim.experiments.closedloop import LoopRecord, run_loop
 from generator.reference.blocks import ReferenceController
-from .rig import Rig
-from .steady import settle_and_record
+from sim.rig import Rig
+from sim.steady import settle_and_record
 
 
 @dataclass
@@ -68,7 +68,7 @@ def track(rig: Rig, controller: ReferenceController, reference_cycle_m: np.ndarr
                      np.concatenate([r.command_m for r in parts]), bool(st.reason), st.reason,
                      state["enc"])
     sat = rig.saturation()
-    from .verdicts import is_failed
+    from sim.verdicts import is_failed
     if rec.unstable and not is_failed(st.reason):     # a failed run is complete: its figures are kept
         return TrackingResult({}, rec.reference_m.size // n, rec, n, st.settle_cycles, st.steady, sat)
     recorded = rec.error_m[-n_rec * n:]
@@ -103,7 +103,7 @@ def case_prediction(suite: dict, case: TrackingCase, reference_cycle_m) -> tuple
     """(RMS m, one cycle m) of the error the model predicts for this case: the RMS with the
     feedforward's share of the model error W_r (sim.verdicts.predicted_error_rms), the cycle of
     eq. (21) alone (predicted_error_cycle)."""
-    from .verdicts import predicted_error_cycle, predicted_error_rms
+    from sim.verdicts import predicted_error_cycle, predicted_error_rms
     entry = suite["controllers"][case.controller]
     e = predicted_error_cycle(entry, reference_cycle_m, case.plugins)
     return predicted_error_rms(entry, reference_cycle_m, case.plugins), e
@@ -118,8 +118,8 @@ def run_case(suite: dict, case: TrackingCase, rig_params=None, cam_profile_m=Non
 
     from generator.reference.controllers import baseline_controller, reference_controller
 
-    from .steady import error_size
-    from .verdicts import is_failed
+    from sim.steady import error_size
+    from sim.verdicts import is_failed
 
     ref = CamReference(cam_profile_m, rpm=case.rpm, scale=case.scale)
     predicted = None
@@ -141,13 +141,13 @@ def run_case(suite: dict, case: TrackingCase, rig_params=None, cam_profile_m=Non
     return out
 
 
-# --- any master motion: the Python twin of sim.emulator.MasterRun --------------------------------
+# --- any master motion: the Python twin of sim.boards.emulator.MasterRun --------------------------------
 class PyMasterRun:
     """The Python reference loop with the master following `master`, doing what the generated
     firmware does tick by tick: the reference from the cam table by master counts (linear between
     points, hc_ctrl.c cam_at), the preview extrapolated at the master's last advance, and the
     repetitive memory's period from the master-lag block (generator.reference.blocks.MasterLag).
-    The table, counts per revolution and period bounds are the emulator's (sim.emulator
+    The table, counts per revolution and period bounds are the emulator's (sim.boards.emulator
     .master_library and generator.codegen.render.master_block), so the two engines run the same
     experiment; run_revs(k) as MasterRun.run_revs."""
 
@@ -159,7 +159,7 @@ class PyMasterRun:
         from generator.reference.blocks import MasterLag, RepetitiveController
         from generator.reference.controllers import plugin_designs, reference_controller
 
-        from .emulator import DENSE_TABLE_N, MASTER_COUNTS_PER_TICK
+        from sim.boards.emulator import DENSE_TABLE_N, MASTER_COUNTS_PER_TICK
         self.master = master
         lo, hi = speed_range(suite)
         mb = master_block({"master": {"rpm_min": lo, "rpm_max": hi, "interp": 4}})
@@ -232,7 +232,7 @@ class PyMasterRun:
     def run_revs(self, k_revs: int) -> tuple[np.ndarray, str]:
         from generator.core.timebase import TICK_S
 
-        from .emulator import angle_cycles
+        from sim.boards.emulator import angle_cycles
         target = self.revs_done + int(k_revs)
         lo, hi = self.k, self.k + 64
         while self.master.rev(hi * TICK_S) < target:
@@ -249,7 +249,7 @@ class PyMasterRun:
 
 
 def run_master_case(suite: dict, case, master, rig_params=None, cam_profile_m=None) -> dict:
-    """sim.emulator.run_master_case_c on the Python reference loop (PyMasterRun)."""
+    """sim.boards.emulator.run_master_case_c on the Python reference loop (PyMasterRun)."""
     from generator.core.metrics import tracking_metrics
     run = PyMasterRun(suite, case, master, rig_params, cam_profile_m)
     n_rec = max(PAPER_CYCLES, int(getattr(case, "long_cycles", 0)))

@@ -49,7 +49,7 @@ import numpy as np
 
 from generator.core.errors import InputError, NumericalError
 
-PROJECT = Path(__file__).resolve().parents[1]
+PROJECT = Path(__file__).resolve().parents[2]
 TARGET = "cortex-m4f-qemu"
 MACHINE = "mps2-an386"
 QEMU = "qemu-system-arm"
@@ -215,9 +215,9 @@ class QemuTarget:
                     if time.monotonic() - t0 > BOOT_TIMEOUT_S or self.proc.poll() is not None:
                         raise PilError(f"QEMU opened no pty for UART0: {self.log()}")
                     time.sleep(0.01)
-                # hold the slave open (as sim.realtime does): a client closing it then does not
+                # hold the slave open (as sim.boards.realtime does): a client closing it then does not
                 # disconnect QEMU's pty, and start-up commands can be written here
-                from .ptylink import hold_slave, place_symlink
+                from sim.boards.ptylink import hold_slave, place_symlink
                 self._slave_fd = hold_slave(self.link_path)
                 place_symlink(self.link_path, self.link_symlink)
         except BaseException:
@@ -266,7 +266,7 @@ class QemuTarget:
                 pass
             if p.stdout is not None:
                 p.stdout.close()
-        from .ptylink import remove_symlink
+        from sim.boards.ptylink import remove_symlink
         remove_symlink(self.link_symlink)
         shutil.rmtree(self._dir, ignore_errors=True)
 
@@ -488,7 +488,7 @@ def frame_id(frame: bytes) -> int:
 # --- the Table III case -----------------------------------------------------------------------
 def run_case_pil(suite: dict, case, rig_params=None, cam_profile_m=None, progress=None,
                  events: dict | None = None, hooks=None, timeout_s: float = REPLY_TIMEOUT_S) -> dict:
-    """sim.emulator.run_case_c with the firmware on the emulated M4 (lock-step over UART1).
+    """sim.boards.emulator.run_case_c with the firmware on the emulated M4 (lock-step over UART1).
 
     The same experiment, board configuration (emulator.batch_config), rig, seed and settling rule
     as `emulate --batch`; returns its fields plus the target's command, the inputs it saw, the
@@ -499,10 +499,10 @@ def run_case_pil(suite: dict, case, rig_params=None, cam_profile_m=None, progres
 
     from generator.codegen import fwmodel
 
-    from . import emulator as em
-    from .rig import Rig
-    from .rigparams import load_rig
-    from .steady import settle_and_record
+    from sim.boards import emulator as em
+    from sim.rig import Rig
+    from sim.rigparams import load_rig
+    from sim.steady import settle_and_record
 
     plugins = em.firmware_case_plugins(suite, case, after="; the baseline has no firmware")
     why = missing_tools()
@@ -591,7 +591,7 @@ def run_case_pil(suite: dict, case, rig_params=None, cam_profile_m=None, progres
 
 def run_master_case_pil(suite: dict, case, master, rig_params=None, cam_profile_m=None,
                         timeout_s: float = REPLY_TIMEOUT_S) -> dict:
-    """sim.emulator.run_master_case_c with the firmware on the emulated M4 (lock-step): the
+    """sim.boards.emulator.run_master_case_c with the firmware on the emulated M4 (lock-step): the
     master's counts from `master` (generator.core.master.MasterProfile) tick by tick, the dense
     cam table of the emulator's master runs (emulator.master_model), the error on round(N) angle
     points a revolution.  The reference the error is taken against is the firmware's own (the
@@ -601,11 +601,11 @@ def run_master_case_pil(suite: dict, case, master, rig_params=None, cam_profile_
     from generator.core.metrics import PAPER_CYCLES, tracking_metrics
     from generator.core.timebase import TICK_S
 
-    from . import emulator as em
-    from .rig import Rig
-    from .rigparams import load_rig
-    from .steady import settle_and_record
-    from .tracking import PyMasterRun
+    from sim.boards import emulator as em
+    from sim.rig import Rig
+    from sim.rigparams import load_rig
+    from sim.steady import settle_and_record
+    from sim.experiments.tracking import PyMasterRun
 
     plugins = em.firmware_case_plugins(suite, case, after="; the baseline has no firmware")
     why = missing_tools()
@@ -663,7 +663,7 @@ def run_master_case_pil(suite: dict, case, master, rig_params=None, cam_profile_
 
 def _x_p_index() -> int:
     """Index of the piston position in the rig state (rig.h's enum, HC_X_P)."""
-    from .native import CSRC
+    from sim.native import CSRC
     import re
     text = (CSRC / "rig.h").read_text()
     body = text[text.index("enum"):]
@@ -699,8 +699,8 @@ def host_trace(suite: dict, case, ticks: int, rig_params=None, cam_profile_m=Non
     """Error r - y of the host closed loop (emulate --batch's engine) for exactly `ticks` samples."""
     from generator.core.cam import CamReference
 
-    from . import emulator as em
-    from .rigparams import load_rig
+    from sim.boards import emulator as em
+    from sim.rigparams import load_rig
     params = rig_params or load_rig()
     ref = CamReference(cam_profile_m, rpm=case.rpm, scale=case.scale)
     lib, model = em.case_library(suite, cam_profile_m, case.rpm, params, case.scale)
@@ -759,8 +759,8 @@ class FreeRunningBoard:
     def __init__(self, suite: dict, controllers=None, rig_params=None, cam_profile_m=None,
                  rpm: float = 600.0, scale: float = 1.0, seed: int = 0, link: str | None = None,
                  controller: str | None = None, realtime: bool = False):
-        from . import emulator as em
-        from .rigparams import load_rig
+        from sim.boards import emulator as em
+        from sim.rigparams import load_rig
         self.rig_params = rig_params or load_rig()
         self.controllers = em.controller_names(suite, controllers)   # the order generate uses
         if controller is not None and controller not in self.controllers:
@@ -848,8 +848,8 @@ class FreeRunningBoard:
     def _serve(self) -> None:
         from generator.core import wire as pr
 
-        from . import emulator as em
-        from .rig import Rig
+        from sim.boards import emulator as em
+        from sim.rig import Rig
         try:
             rig = Rig(self.rig_params, seed=self.seed)
             res = self.rig_params.values["encoder_resolution"]
@@ -948,9 +948,9 @@ def float32_host_case(suite: dict, case, rig_params=None, cam_profile_m=None) ->
     from generator.core.metrics import PAPER_CYCLES, tracking_metrics
     from generator.core.cam import CamReference
 
-    from . import emulator as em
-    from .rigparams import load_rig
-    from .steady import settle_and_record
+    from sim.boards import emulator as em
+    from sim.rigparams import load_rig
+    from sim.steady import settle_and_record
     params = rig_params or load_rig()
     ref = CamReference(cam_profile_m, rpm=case.rpm, scale=case.scale)
     table = em._cam_table(cam_profile_m, case.rpm)

@@ -1,5 +1,5 @@
 """A board's serial link as a pty at a fixed path: the one helper of the real-time emulator
-(sim/realtime.py, its own pty) and the QEMU board (sim/pil.py, the pty QEMU opened).
+(sim/boards/realtime.py, its own pty) and the QEMU board (sim/boards/pil.py, the pty QEMU opened).
 
 Both hold the slave side open themselves, raw (no echo, no newline translation), so that a client
 closing it does not end the link, and may publish it at a fixed symlink (`--port PATH`) so that a

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rigparams import RigParams
-from .validate import step_response
+from sim.rigparams import RigParams
+from sim.experiments.validate import step_response
 
 
 @dataclass(frozen=True)
