@@ -463,6 +463,27 @@ def angle_cycles(error_m: np.ndarray, rev: np.ndarray, r0: int, r1: int, m: int)
     return np.interp(grid, rev, error_m)
 
 
+def run_to_revolution(run, k_revs: int) -> tuple[np.ndarray, str]:
+    """Run a master-driven run (MasterRun, or its Python twin sim.experiments.tracking.PyMasterRun:
+    .k ticks done, .master, .revs_done, .run_ticks, .err, .rev_k, .m) until the master passes
+    revolution revs_done + k_revs, plus a tick to interpolate; the error on m angle points a
+    revolution of those revolutions, and the reason when the run stopped early."""
+    from generator.core.timebase import TICK_S
+    target = run.revs_done + int(k_revs)
+    lo, hi = run.k, run.k + 64
+    while run.master.rev(hi * TICK_S) < target:        # first tick at or past the target angle
+        lo, hi = hi, hi * 2
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if run.master.rev(mid * TICK_S) < target else (lo, mid)
+    _, why = run.run_ticks(hi + 1 - run.k)
+    if why:
+        return np.zeros(0), why
+    out = angle_cycles(np.concatenate(run.err), np.concatenate(run.rev_k), run.revs_done, target, run.m)
+    run.revs_done = target
+    return out, ""
+
+
 class MasterRun:
     """One emulated board + rig tracking the cam while the master follows `master`; run_revs(k)
     runs until the master has turned k more revolutions and returns the error on m points a
@@ -522,21 +543,7 @@ class MasterRun:
 
     def run_revs(self, k_revs: int) -> tuple[np.ndarray, str]:
         """Run until the master passes revolution revs_done + k_revs (plus a tick to interpolate)."""
-        from generator.core.timebase import TICK_S
-        target = self.revs_done + int(k_revs)
-        lo, hi = self.k, self.k + 64
-        while self.master.rev(hi * TICK_S) < target:   # first tick at or past the target angle
-            lo, hi = hi, hi * 2
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            lo, hi = (mid, hi) if self.master.rev(mid * TICK_S) < target else (lo, mid)
-        _, why = self.run_ticks(hi + 1 - self.k)
-        if why:
-            return np.zeros(0), why
-        e, rev = np.concatenate(self.err), np.concatenate(self.rev_k)
-        out = angle_cycles(e, rev, self.revs_done, target, self.m)
-        self.revs_done = target
-        return out, ""
+        return run_to_revolution(self, k_revs)
 
     def error_and_angle(self) -> tuple[np.ndarray, np.ndarray]:
         return np.concatenate(self.err), np.concatenate(self.rev_k)

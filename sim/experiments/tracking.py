@@ -230,22 +230,8 @@ class PyMasterRun:
         return e, ""
 
     def run_revs(self, k_revs: int) -> tuple[np.ndarray, str]:
-        from generator.core.timebase import TICK_S
-
-        from sim.boards.emulator import angle_cycles
-        target = self.revs_done + int(k_revs)
-        lo, hi = self.k, self.k + 64
-        while self.master.rev(hi * TICK_S) < target:
-            lo, hi = hi, hi * 2
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            lo, hi = (mid, hi) if self.master.rev(mid * TICK_S) < target else (lo, mid)
-        _, why = self.run_ticks(hi + 1 - self.k)
-        if why:
-            return np.zeros(0), why
-        out = angle_cycles(np.concatenate(self.err), np.concatenate(self.rev_k), self.revs_done, target, self.m)
-        self.revs_done = target
-        return out, ""
+        from sim.boards.emulator import run_to_revolution
+        return run_to_revolution(self, k_revs)
 
 
 def run_master_case(suite: dict, case, master, rig_params=None, cam_profile_m=None) -> dict:
