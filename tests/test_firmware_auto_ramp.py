@@ -13,7 +13,7 @@ falling 0.9-1.0 band.)  The same ramp, with the same rig noise seed, is run in a
 each controller fixed; per revolution the RMS and max error are taken.  The suite is designed from
 the default rig's swept sines of measurement seed 0, 1 and 2 in turn (each validated and ramped
 with its own seed: asserted), and the seed-0 suite is also ramped with rig noise seeds 1 and 2
-(reported, marked xfail: the README says why).
+(asserted too, but for one switch on noise seed 2, a non-strict xfail with its figures below).
 
 Why the fixed controllers run on the same ramp (not at steady scales): the error of a revolution
 depends on what the repetitive memory learned over the revolutions before, so the comparison is
@@ -37,22 +37,26 @@ from testsupport import ramp
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 
 
-_F_NOT_BEST = pytest.mark.xfail(
-    reason="known gap (README, issues 17 and 15): with the seed-0 suite and rig noise seeds 1 and 2, F, the one "
-           "range covering the top of the ramp, is beaten there by C or E (rising 0.9-1.0 1.25, falling 0.8-0.9 "
-           "1.22-1.27), and the switch down F -> E carries F's larger error (18.4 um against E's 14.8 + 2.8 spread "
-           "on seed 1, 19.6 against 15.4 + 2.5 on seed 2)", strict=False)
+# Measured 2026-12-18 in a fresh clone of main a802289 (after the numerics fix: H-infinity at
+# 1.002 x gamma_opt, 1/B+ as sections): on the seed-0 suite with rig noise seeds 1 and 2, auto is
+# within 20 % of the best fixed controller on every band (it was not before: F was beaten at the top
+# of the ramp), and every switch holds on noise seed 1; on noise seed 2 the switch up to F at scale
+# 0.816 carries 17.9 um against F's 14.8 + 2.8 (0.3 um over), the only one of its 8 switches over.
+_F_SWITCH_SEED2 = pytest.mark.xfail(
+    reason="measured 2026-12-18 (main a802289, fresh clone): seed-0 suite, rig noise seed 2, the switch up "
+           "to F at scale 0.816 carries 17.9 um against F's 14.8 + 2.8 um spread (0.3 um over); the other "
+           "switches hold", strict=False)
 
 
 # (measurement seed of the suite, rig noise seed of the ramp): each measurement seed with its own
-# noise seed is the criterion (asserted); the seed-0 suite on the other two noise seeds is reported
+# noise seed is the criterion; the seed-0 suite on the other two noise seeds is asserted as well
 # (one xdist group per ramp, tests/conftest.py: its two tests share the runs; two workers share the five)
 def _ramp(m, seed, *marks):
     return pytest.param((m, seed), marks=[*marks, pytest.mark.xdist_group(f"firmware_auto_ramp-m{m}-{seed}")])
 
 
-@pytest.fixture(scope="module", params=[_ramp(0, 0), _ramp(1, 1), _ramp(2, 2), _ramp(0, 1, _F_NOT_BEST),
-                                        _ramp(0, 2, _F_NOT_BEST)],
+@pytest.fixture(scope="module", params=[_ramp(0, 0), _ramp(1, 1), _ramp(2, 2), _ramp(0, 1),
+                                        _ramp(0, 2)],
                 ids=lambda p: f"suite-m{p[0]}-rig-seed-{p[1]}")
 def runs(request, default_suite_file, tmp_path_factory):
     """The ramp in auto and with each controller fixed, on the same board and noise seed."""
@@ -64,5 +68,7 @@ def test_auto_on_the_scale_ramp_is_within_20_percent_of_the_best_fixed(runs):
     ramp.check_auto_within_best_fixed(runs)
 
 
-def test_auto_switch_transients_stay_within_the_incoming_steady_error(runs):
+def test_auto_switch_transients_stay_within_the_incoming_steady_error(runs, request):
+    if request.node.name.endswith("[suite-m0-rig-seed-2]"):
+        request.applymarker(_F_SWITCH_SEED2)
     ramp.check_switch_transients(runs)
