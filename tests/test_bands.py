@@ -183,27 +183,11 @@ def fw_lib(tmp_path_factory):
 
 
 def _run(lib, n, events):
-    h = fw.HostFirmware(lib)
-    plant = fx.LinearPlant(True)
-    mas = fx.master_counts(n)
-    rec = {k: np.zeros(n) for k in ("controller", "band", "auto")}
-    tx = bytearray()
-    for k in range(n):
-        if k in events:
-            h.command(events[k])
-        h.set_inputs(plant.counts(), int(mas[k]))
-        plant.step(h.step())
-        s = h._sig
-        rec["controller"][k], rec["band"][k], rec["auto"][k] = s.controller, s.band, s.auto_select
-        if k % 64 == 63:
-            tx += h.read_tx()
-    tx += h.read_tx(flush=True)
-    return rec, pr.FrameDecoder().feed(bytes(tx))
+    rec = fx.c_closed_loop(fw.HostFirmware(lib), n, events, extra={"band": "band", "auto": "auto_select"})
+    return rec, pr.FrameDecoder().feed(rec["tx"])
 
 
-def _changes(x):
-    x = np.asarray(x)
-    return [int(x[0])] + [int(b) for a, b in zip(x[:-1], x[1:]) if a != b]
+_changes = fx.changes
 
 
 def test_set_condition_selects_the_band_then_the_motion(fw_lib):

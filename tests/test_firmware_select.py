@@ -98,28 +98,11 @@ def lib(tmp_path_factory):
 
 
 def _run(lib, n, events):
-    h = fw.HostFirmware(lib)
-    plant = fx.LinearPlant(True)
-    mas = fx.master_counts(n)
-    rec = {k: np.zeros(n) for k in ("controller", "reason", "auto", "scale", "status")}
-    tx = bytearray()
-    for k in range(n):
-        if k in events:
-            h.command(events[k])
-        h.set_inputs(plant.counts(), int(mas[k]))
-        plant.step(h.step())
-        s = h._sig
-        rec["controller"][k], rec["reason"][k], rec["auto"][k] = s.controller, s.select_reason, s.auto_select
-        rec["scale"][k], rec["status"][k] = s.cam_scale, s.status
-        if k % 64 == 63:
-            tx += h.read_tx()
-    tx += h.read_tx(flush=True)
-    return rec, bytes(tx)
+    rec = fx.c_closed_loop(fw.HostFirmware(lib), n, events, extra={"reason": "select_reason", "auto": "auto_select"})
+    return rec, rec["tx"]
 
 
-def _changes(x):
-    x = np.asarray(x)
-    return [int(x[0])] + [int(b) for a, b in zip(x[:-1], x[1:]) if a != b]
+_changes = fx.changes
 
 
 def test_auto_mode_follows_the_scale_without_chatter(lib):

@@ -156,6 +156,16 @@ ANGLE_TOL_DEG = 1e-6
 PERIODIC_TOL_MM = 1e-3      # 1 um: below any tracking error worth reporting
 
 
+def _check_revolution(path, angles, linenos) -> None:
+    """Both loaders' rule for the master angles of one revolution: the first at 0 deg, none past
+    360 deg (ascending is checked where the rows are read)."""
+    if abs(angles[0]) > ANGLE_TOL_DEG:
+        raise InputError(f"{path}: row {linenos[0]}: first angle must be 0 deg (one revolution [0,360)), "
+                         f"found {angles[0]:g}")
+    if angles[-1] > 360 + ANGLE_TOL_DEG:
+        raise InputError(f"{path}: row {linenos[-1]}: angle {angles[-1]:g} deg is beyond one revolution (max 360)")
+
+
 def load_cam_csv(path, n: int = 200, max_harmonic: int | None = None) -> np.ndarray:
     """Read a user cam (angle_deg,lift_mm over one revolution) and resample it to n points (m).
 
@@ -195,10 +205,7 @@ def load_cam_csv(path, n: int = 200, max_harmonic: int | None = None) -> np.ndar
             linenos.append(lineno)
     if not angles:
         raise InputError(f"{path}: no data rows after the header")
-    if abs(angles[0]) > ANGLE_TOL_DEG:
-        raise InputError(f"{path}: row {linenos[0]}: first angle must be 0 deg (one revolution [0,360)), found {angles[0]:g}")
-    if angles[-1] > 360 + ANGLE_TOL_DEG:
-        raise InputError(f"{path}: row {linenos[-1]}: angle {angles[-1]:g} deg is beyond one revolution (max 360)")
+    _check_revolution(path, angles, linenos)
     if abs(angles[-1] - 360) <= ANGLE_TOL_DEG:
         if len(angles) > 1 and abs(lifts[-1] - lifts[0]) > PERIODIC_TOL_MM:
             raise InputError(f"{path}: row {linenos[-1]}: not periodic: lift at 360 deg is {lifts[-1]:g} mm "
@@ -284,10 +291,7 @@ def load_cam_poly5(path, n: int = 200) -> np.ndarray:
     step = np.flatnonzero(np.diff(ang) <= 0)
     if step.size:
         raise InputError(f"{path}: row {lines[step[0] + 1]}: angles must ascend")
-    if abs(ang[0]) > ANGLE_TOL_DEG:
-        raise InputError(f"{path}: row {lines[0]}: first angle must be 0 deg, found {ang[0]:g}")
-    if ang[-1] > 360 + ANGLE_TOL_DEG:
-        raise InputError(f"{path}: row {lines[-1]}: angle {ang[-1]:g} deg is beyond one revolution")
+    _check_revolution(path, ang, lines)
     if abs(ang[-1] - 360) <= ANGLE_TOL_DEG:
         gap = np.abs(vals[-1, 1:] - vals[0, 1:])
         scale = np.maximum(np.abs(vals[:, 1:]).max(axis=0), 1e-12)

@@ -191,13 +191,15 @@ def host_library(target: str = "host", config: tuple = ()) -> Path:
     return stored_host_library(make_model(), target, dict(config))
 
 
-def c_closed_loop(fw, n: int, events=None, mismatch: bool = True):
+def c_closed_loop(fw, n: int, events=None, mismatch: bool = True, extra: dict | None = None):
     """Run the C firmware against LinearPlant for n ticks; events {tick: frame bytes} are sent
-    just before that tick.  Returns dict of arrays (v, e, r, offset, controller, status) and tx bytes."""
+    just before that tick.  Returns dict of arrays (v, e, r, offset, controller, status, ...; extra
+    {key: signal field} records more of the tick's signals) and the tx bytes under "tx"."""
     plant = LinearPlant(mismatch)
     mas = master_counts(n)
+    extra = extra or {}
     rec = {k: np.zeros(n) for k in ("v", "e", "r", "y", "offset", "u_rc", "u_ff", "controller", "status", "state",
-                                    "scale")}
+                                    "scale", *extra)}
     tx = bytearray()
     for k in range(n):
         if events and k in events:
@@ -210,11 +212,19 @@ def c_closed_loop(fw, n: int, events=None, mismatch: bool = True):
         rec["offset"][k], rec["u_rc"][k], rec["u_ff"][k] = s.offset_m, s.u_rc_m, s.u_ff_m
         rec["controller"][k], rec["status"][k], rec["state"][k] = s.controller, s.status, s.state
         rec["scale"][k] = s.cam_scale
+        for key, field in extra.items():
+            rec[key][k] = getattr(s, field)
         if k % 64 == 63:
             tx += fw.read_tx()
     tx += fw.read_tx(flush=True)
     rec["tx"] = bytes(tx)
     return rec
+
+
+def changes(x) -> list[int]:
+    """The first value of a recorded signal, then each value it changes to."""
+    x = np.asarray(x)
+    return [int(x[0])] + [int(b) for a, b in zip(x[:-1], x[1:]) if a != b]
 
 
 # --- float32 error bound of the generated controller ---------------------------------------------
