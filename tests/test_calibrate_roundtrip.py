@@ -27,7 +27,10 @@ def roundtrip(name: str) -> dict:
     if name not in _CACHE:
         truth = load_rig(RIGS / name)
         frf = measure_rig(truth, AMPS, GRID, seed=1, jobs=2, show_progress=False)
-        cal = calibrate(frf, load_rig(), FREE_AUTO, n_starts=2, seed=0, workers=2, max_nfev=40, log=lambda m: None)
+        # one start, the default rig (the "calibrate from the default as the start"); the
+        # seeded multi-start itself is tested in test_calibrate.py (on 2 cores a second start
+        # doubled this module's CPU and, on the three rigs, ended at the first start's minimum or above it)
+        cal = calibrate(frf, load_rig(), FREE_AUTO, n_starts=1, seed=0, workers=1, max_nfev=40, log=lambda m: None)
         check_truth = measure_rig(truth, AMPS, GRID, seed=2, jobs=2, show_progress=False)
         check_twin = measure_rig(cal.fitted, AMPS, GRID, seed=2, jobs=2, show_progress=False)
         _CACHE[name] = {"truth": truth, "cal": cal, "h_truth": check_truth, "h_twin": check_twin}
