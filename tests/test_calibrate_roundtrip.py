@@ -28,8 +28,8 @@ def roundtrip(name: str) -> dict:
         truth = load_rig(RIGS / name)
         frf = measure_rig(truth, AMPS, GRID, seed=1, jobs=2, show_progress=False)
         # one start, the default rig (the "calibrate from the default as the start"); the
-        # seeded multi-start itself is tested in test_calibrate.py (on 2 cores a second start
-        # doubled this module's CPU and, on the three rigs, ended at the first start's minimum or above it)
+        # seeded multi-start itself is tested in test_calibrate.py (a second start took this module
+        # from 387 to 675 s of CPU; on small_valve it ended above the first: cost 21.715 vs 21.707)
         cal = calibrate(frf, load_rig(), FREE_AUTO, n_starts=1, seed=0, workers=1, max_nfev=40, log=lambda m: None)
         check_truth = measure_rig(truth, AMPS, GRID, seed=2, jobs=2, show_progress=False)
         check_twin = measure_rig(cal.fitted, AMPS, GRID, seed=2, jobs=2, show_progress=False)
