@@ -7,7 +7,7 @@ import pytest
 
 from generator.cli import main
 from generator.core.frf import FrfSet
-from sim.experiments.calibrate import (FREE_AUTO, Calibration, CalibrationInputError, analyse, bounds, parse_free,
+from sim.experiments.calibrate import (CATALOGUE, FREE_AUTO, Calibration, CalibrationInputError, analyse, bounds, parse_free,
                            residuals, rig_toml, sigma_rel, starts, write_atomic)
 from sim.rigparams import load_rig
 
@@ -37,6 +37,9 @@ def test_bad_input_is_one_line_exit_2(tmp_path, capsys, argv, expect):
 def test_free_auto_and_bounds_stay_within_the_plausible_ranges():
     start = load_rig()
     assert parse_free("auto", start) == FREE_AUTO
+    # the valve's rated flow is the user's data-sheet entry, not fitted: the sweeps see only the
+    # loop gain k_a x w_area (docs/calibrate.md)
+    assert "valve_w_area" in CATALOGUE and not set(CATALOGUE) & set(FREE_AUTO)
     assert parse_free("actuator.mass, hydraulics_beta", start) == ("actuator_mass", "hydraulics_beta")
     with pytest.raises(CalibrationInputError):
         parse_free("", start)

@@ -1,5 +1,6 @@
 """Calibration round trips (issue 28): three rigs of our own (tests/rigs/, each physically argued
-in its sources) are measured with seed 1, calibrated from the default rig with `--free auto`, and
+in its sources) are measured with seed 1, calibrated with `--free auto` from the default rig carrying
+the truth's data-sheet entries (CATALOGUE: the valve's rated flow, as a user writes it into START.toml), and
 the calibrated twin is checked on what it was not fitted on: the FRF family measured with seed 2,
 and the parameters the data identify."""
 import math
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from sim.analyzer import SweepSettings
-from sim.experiments.calibrate import FREE_AUTO, calibrate, identifiable
+from sim.experiments.calibrate import CATALOGUE, FREE_AUTO, calibrate, identifiable
 from sim.measure import measure_rig
 from sim.rigparams import load_rig
 
@@ -30,7 +31,10 @@ def roundtrip(name: str) -> dict:
         # one start, the default rig (the issue's "calibrate from the default as the start"); the
         # seeded multi-start itself is tested in test_calibrate.py (a second start took this module
         # from 387 to 675 s of CPU; on small_valve it ended above the first: cost 21.715 vs 21.707)
-        cal = calibrate(frf, load_rig(), FREE_AUTO, n_starts=1, seed=0, workers=1, max_nfev=40, log=lambda m: None)
+        # the start: the default rig with the truth's data-sheet entries (the valve's rated flow),
+        # what a user writes into START.toml; the rest is fitted
+        start = load_rig().with_values(**{k: truth.values[k] for k in CATALOGUE})
+        cal = calibrate(frf, start, FREE_AUTO, n_starts=1, seed=0, workers=1, max_nfev=40, log=lambda m: None)
         check_truth = measure_rig(truth, AMPS, GRID, seed=2, jobs=2, show_progress=False)
         check_twin = measure_rig(cal.fitted, AMPS, GRID, seed=2, jobs=2, show_progress=False)
         _CACHE[name] = {"truth": truth, "cal": cal, "h_truth": check_truth, "h_twin": check_twin}
@@ -89,11 +93,10 @@ def _closed_loop(suite, suite_file, rig_path) -> dict:
 
 
 @pytest.mark.acceptance
-@pytest.mark.xfail(reason="issue 28, measured 2026-12-18: the twins match the sweeps to 0.02 dB but not "
-                          "the full-scale cam: F RMS 3.98 vs 5.43 um (small_valve), 1443 vs 561 um "
-                          "(close_mounted), F unstable on one of heavy_warm's truth/twin; the FRF family "
-                          "does not separate valve flow gain from amplifier gain (one SVD group), and "
-                          "the cam's flow demand does (docs/calibrate.md)", strict=False)
+# measured 2026-12-18 (valve_w_area from the truth's data sheet, the other 7 fitted): 42 of 42
+# Table II verdicts agree on each rig; small_valve F RMS 4.69 (truth) vs 4.78 um (twin), A/F 0.835
+# vs 0.743; heavy_warm and close_mounted: A and F fail at full scale on truth and twin alike
+# (heavy_warm: 12 kg x 1005 m/s^2 = 12.1 kN over the 11.2 kN stall force A x p_supply)
 @pytest.mark.parametrize("name", RIG_PARAMS)
 def test_twin_closed_loop_verdicts_agree(name, default_suite, default_suite_file, tmp_path):
     """What the twin was never fitted on: Table II stable/unstable for every controller and step,
@@ -110,12 +113,16 @@ def test_twin_closed_loop_verdicts_agree(name, default_suite, default_suite_file
     def rms(cell):
         return None if cell["unstable"] else cell["metrics"]["rms_um"]
     fig = {side: {n: rms(cells[n]) for n in "AF"} for side, cells in (("truth", ct), ("twin", cw))}
+    why = {side: {n: cells[n].get("reason", "") for n in "AF" if cells[n]["unstable"]} for side, cells in (("truth", ct), ("twin", cw))}
     print(f"{name}: Table II verdicts differ at {differ} of {len(truth['steps'])}; "
-          f"full-scale RMS (um, None = unstable) {fig}")
+          f"full-scale RMS (um, None = unstable) {fig}; unstable because {why}")
     assert differ == []
+    # the full-scale verdicts agree (a twin that mispredicts instability is not done); where the
+    # truth is stable the twin's F RMS is within 15 %, and A/F where A is stable on both
     f_t, f_w = fig["truth"]["F"], fig["twin"]["F"]
-    assert f_t is not None and f_w is not None and abs(f_w / f_t - 1) < 0.15
     a_t, a_w = fig["truth"]["A"], fig["twin"]["A"]
-    assert (a_t is None) == (a_w is None)
-    if a_t is not None:
-        assert abs((a_w / f_w) / (a_t / f_t) - 1) < 0.15
+    assert (f_t is None) == (f_w is None) and (a_t is None) == (a_w is None)
+    if f_t is not None:
+        assert abs(f_w / f_t - 1) < 0.15
+        if a_t is not None:
+            assert abs((a_w / f_w) / (a_t / f_t) - 1) < 0.15

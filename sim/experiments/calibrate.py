@@ -26,9 +26,15 @@ from generator.core.frf import FrfSet
 from sim.rigparams import PARAMETERS, RigParams
 
 # Large-signal parameters that shape the FRF family and are not known from a drawing or a
-# data sheet with certainty (`--free auto`).
-FREE_AUTO = ("amplifier_k_a", "valve_k_pilot", "valve_w_area", "valve_null_gain_deficit",
+# data sheet with certainty (`--free auto`). The valve's area gradient is not among them: it is
+# the valve's rated flow (catalogue: Q_N at dp_N and rated stroke), a figure the engineer has,
+# while the amplifier gain is a commissioning setting they often do not; the sweeps see only the
+# loop gain (k_a x w_area x null-gain deficit, one SVD direction with viscous friction), and the
+# full-scale cam's flow demand, near the valve's capacity, tells the split apart.
+FREE_AUTO = ("amplifier_k_a", "valve_k_pilot", "valve_null_gain_deficit",
              "hydraulics_beta", "hydraulics_v_dead", "actuator_mass", "actuator_b_viscous")
+# Entries a user copies from the valve's data sheet into START.toml before calibrating.
+CATALOGUE = ("valve_w_area",)
 FIT_SPAN = 4.0          # each parameter within [start / FIT_SPAN, start * FIT_SPAN] and its range
 START_SPREAD = 1.6      # multi-start: starts log-uniform within start */ START_SPREAD
 MODEL_REL = 2.5e-3      # the rig integrator's stated tolerance (tests/test_rig_integrator.py)
