@@ -110,13 +110,14 @@ def stage1_task(index: int, u: list[float]) -> dict:
     return row
 
 
-def stored(out: Path):
+def stored(out: Path) -> list[dict] | None:
+    """The stage-1 rows stored so far (pyarrow only: the project does not depend on pandas)."""
     import pyarrow.parquet as pq
     parts = sorted((out / "stage1").glob("part-*.parquet"))
     if not parts:
         return None
     import pyarrow as pa
-    return pa.concat_tables([pq.read_table(p) for p in parts], promote_options="default").to_pandas()
+    return pa.concat_tables([pq.read_table(p) for p in parts], promote_options="default").to_pylist()
 
 
 def run_stage1(n: int, seed: int, out: Path, scheduler: str | None, workers: int | None) -> None:
@@ -128,7 +129,7 @@ def run_stage1(n: int, seed: int, out: Path, scheduler: str | None, workers: int
     from sim.campaign.runner import _client
     (out / "stage1").mkdir(parents=True, exist_ok=True)
     have = stored(out)
-    done = set() if have is None else set(int(i) for i in have["index"])
+    done = set() if have is None else {int(r["index"]) for r in have}
     pts = draw(n, seed)
     todo = [i for i in range(n) if i not in done]
     print(f"rig study: {n} rigs (Sobol, seed {seed}), {len(done)} already in {out}, {len(todo)} to run", flush=True)
@@ -163,40 +164,47 @@ def run_stage1(n: int, seed: int, out: Path, scheduler: str | None, workers: int
     prog.finish()
 
 
+def _ranked(ok: list[dict]) -> list[dict]:
+    """Rigs by criteria held (most first), then by peak rise, then by index."""
+    return sorted(ok, key=lambda r: (-r["n_hold"], -r["peak_rise_db"], r["index"]))
+
+
 def report(out: Path, write_best: int) -> str:
-    df = stored(out)
-    if df is None:
+    rows = stored(out)
+    if rows is None:
         return "no stage-1 results"
-    ok = df[df["failed"] == ""]
-    lines = [f"## Stage 1: {len(df)} rigs ({len(df) - len(ok)} failed to simulate)", "",
+    ok = [dict(r, n_hold=sum(bool(r[c]) for c in CRITERIA)) for r in rows if r["failed"] == ""]
+    if not ok:
+        return f"## Stage 1: {len(rows)} rigs, all failed to simulate"
+    held = {c: np.array([bool(r[c]) for r in ok]) for c in CRITERIA}
+    lines = [f"## Stage 1: {len(rows)} rigs ({len(rows) - len(ok)} failed to simulate)", "",
              "| criterion | share of the space where it holds |", "|---|---|"]
-    share = {c: float(ok[c].mean()) for c in CRITERIA}
+    share = {c: float(held[c].mean()) for c in CRITERIA}
     for c in CRITERIA:
-        lines.append(f"| {c} | {100 * share[c]:.1f} % |")
+        lines.append(f"| {c} | {100 * share[c]:.1f} % ({int(held[c].sum())} of {len(ok)}) |")
     lines += ["", "| pair | joint share | product of shares | conflict (joint < 0.5 x product) |", "|---|---|---|---|"]
     for i, a in enumerate(CRITERIA):
         for b in CRITERIA[i + 1:]:
-            j = float((ok[a] & ok[b]).mean())
+            j = float((held[a] & held[b]).mean())
             p = share[a] * share[b]
             lines.append(f"| {a} & {b} | {100 * j:.1f} % | {100 * p:.1f} % | {'yes' if j < 0.5 * p else 'no'} |")
-    allc = ok[list(CRITERIA)].all(axis=1)
+    allc = np.all([held[c] for c in CRITERIA], axis=0)
     lines += ["", f"All four hold on {int(allc.sum())} of {len(ok)} rigs ({100 * allc.mean():.1f} %)."]
-    ok = ok.assign(n_hold=ok[list(CRITERIA)].sum(axis=1))
-    best = ok.sort_values(["n_hold", "peak_rise_db", "index"], ascending=[False, False, True]).head(10)
+    ranked = _ranked(ok)
     cols = ["index", "n_hold", "peak_rise_db", "phase_steep_rise", "bw_min_hz", "bw_max_hz", "ratio_db"]
     lines += ["", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in best.iterrows():
+    for r in ranked[:10]:
         lines.append("| " + " | ".join(f"{r[c]:.3g}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
     if write_best:
         from sim.rigparams import load_rig
         dest = out / "best"
         dest.mkdir(exist_ok=True)
-        top = ok.sort_values(["n_hold", "peak_rise_db", "index"], ascending=[False, False, True]).head(write_best)
+        top = ranked[:write_best]
         text = load_rig().path.read_text()
         import re
         why = {name: w for name, _, _, w in STUDY_RANGES}
         why["actuator_f_static"] = "breakaway friction, 1.5x Coulomb"
-        for _, r in top.iterrows():
+        for r in top:
             t = text.replace('name = "default"', f'name = "study-{int(r["index"])}"', 1)
             for name in why:
                 key = name.split("_", 1)[1]
