@@ -68,6 +68,9 @@ DEFAULT_CONFIG = {
     "fade_ticks": 200,
     "rc_transfer_default": 1,       # keep the repetitive memory on a switch (0 resets it); measured on the rig: tests/test_firmware_switch_rig.py
     "switch_warmup_ticks": 400,     # shadow run of the incoming K_fb before it takes over (2 revolutions)
+    "switch_window": 1,             # 1: a warmed-up switch hands over only where the cam is quiet (handover_window);
+                                    # 0: as soon as the warm-up ends (issue 30, docs/operator.md section 7)
+    "switch_window_accel": 0.01,    # quiet: |r''| at most this fraction of the cam's peak |r''| ...
     "safe_pos_m": 0.0,
     "stop_rate_m_s": 0.005,
     "max_enc_step_counts": None,    # None: derived, (v_max T + margin) / count (2667 by default)
@@ -142,6 +145,32 @@ def _environment(real: str) -> jinja2.Environment:
     return env
 
 
+def handover_window(table_m, margin: int, accel_frac: float, entry: int | None = None) -> list[int]:
+    """Per cam-table index: 1 where a switch may hand over.  The incoming controller takes over the
+    outgoing's command and the plant's state, so the outgoing's error there carries over (docs/operator.md
+    section 7): the handover is allowed only where the reference's acceleration |r''| (second difference of
+    the periodic table) stays at most accel_frac of its peak over `margin` indices before and after (the
+    outgoing's error decays and the transfer offset runs out there).  Derived from the cam alone: any cam
+    gets its own window; where no index has that margin (a cam with no dwell) the margin shrinks until one has.
+    entry: keep only each window's first `entry` indices (the most quiet time ahead of the handover: measured,
+    docs/operator.md section 7, a handover 19 indices into the window was 0.1-1 um over where its first index
+    was within); it must cover the indices one tick advances at the fastest master speed."""
+    n = len(table_m)
+    r = [float(x) for x in table_m]
+    acc = [abs(r[(i + 1) % n] - 2.0 * r[i] + r[i - 1]) for i in range(n)]
+    peak = max(acc)
+    if n < 3 or peak <= 0.0:
+        return [1] * n
+    quiet = [a <= accel_frac * peak for a in acc]
+    for m in range(min(margin, n // 2), -1, -1):
+        ok = [int(all(quiet[(i + j) % n] for j in range(-m, m + 1))) for i in range(n)]
+        if any(ok):
+            if entry is None or all(ok):
+                return ok
+            return [int(ok[i] and any(not ok[(i - j) % n] for j in range(1, entry + 1))) for i in range(n)]
+    return [int(a == min(acc)) for a in acc]
+
+
 def _crc_entry(i: int) -> int:
     crc = i << 8
     for _ in range(8):
@@ -206,6 +235,13 @@ def render(model: dict, target: str, out_dir, config: dict | None = None) -> lis
     cfg["rebase_decay"] = math.exp(-model["dt"] / cfg["rebase_tau_s"])
     cfg["rebase_ticks"] = int(round(5 * cfg["rebase_tau_s"] / model["dt"]))
     _derive_config(cfg, model)
+    # the transfer's length in table indices at the design's speed (rc period N ticks a revolution)
+    margin = int(math.ceil(cfg["rebase_tau_s"] / model["dt"] * model["cam"]["n"] / _sizes(model)["rc_n"]))
+    mb = master_block(model)
+    entry = int(math.ceil(model["cam"]["n"] / mb["lag_min"]))     # table indices a tick advances at the top speed
+    cfg["handover_ok"] = (handover_window(model["cam"]["table_m"], margin, cfg["switch_window_accel"], entry)
+                          if cfg["switch_window"] else [1] * int(model["cam"]["n"]))
+    cfg["switch_window_max_wait"] = int(math.ceil(mb["lag_max"])) + 1     # a revolution at the slowest speed
     if model.get("selection") is None:
         raise InputError("firmware model has no selection table (made by an older generator): build it again")
     tgt = TARGETS[target]
