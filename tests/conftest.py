@@ -30,7 +30,7 @@ TIERS = {
         verdicts zpetc firmware_build firmware_host firmware_select firmware_switch firmware_scale_ff
         firmware_scale_rate firmware_perf firmware_safety cli_errors bad_inputs cam_checks conditions
         docs_render rig_integrator rc_sections""",
-    "integration": """emulator_batch emulator_realtime fault_injection_rig firmware_switch_rig firmware_fuzz
+    "integration": """emulator_batch emulator_realtime fault_injection_rig firmware_switch_rig firmware_switch_phases firmware_fuzz
         pil rig_frf rig_margin rig_variants rpm suite report tracking_cli validate_cli campaign_run
         supervisor_app supervisor_identity supervisor_kill supervisor_live supervisor_bench bench
         firmware_instance verify_gate calibrate firmware_stop_points realtime_operator supervisor_operator camming""",

@@ -106,6 +106,12 @@ def test_commands_are_acked_and_applied(names):
     assert h.cam_scale == pytest.approx(1.0 - 101 * 0.5 * 0.0005, abs=1e-9)    # slews at 0.5 / s
     for _ in range(fw.DEFAULT_CONFIG["switch_warmup_ticks"] - 100):
         h.step()
+    # warmed up; it hands over at the start of the cam's quiet window, or (a master at rest, as
+    # here) after a revolution at the slowest speed
+    for _ in range(fw.master_block(fx.make_model())["hist"] + 2):
+        if h.controller == len(names) - 1:
+            break
+        h.step()
     assert h.controller == len(names) - 1
 
 

@@ -23,13 +23,16 @@ T0 = 30 * N + PH            # F -> A
 T1 = T0 + 15 * N            # A -> F (after the first transfer has faded)
 T_END = T1 + 3 * N
 W = fw.DEFAULT_CONFIG["switch_warmup_ticks"]     # the switch completes W ticks after the command
+# the transfer itself, handed over where the warm-up ends (the worst place: PH); the firmware's
+# default hands over only at the start of the cam's quiet window (test_switch_waits_for_the_window)
+AT_ONCE = (("switch_window", 0),)
 
 
 def _names():
     return [c["name"] for c in fx.make_model()["controllers"]]
 
 
-def _run(events, keep=True, n=T_END, warmup=W, config=()):
+def _run(events, keep=True, n=T_END, warmup=W, config=AT_ONCE):
     h = fw.HostFirmware(fx.host_library(config=config))
     h.set_rc_transfer(keep)
     h.set_switch_warmup(warmup)
@@ -67,6 +70,22 @@ def test_switch_command_is_continuous(runs):
         assert np.max(np.abs(np.diff(win))) <= 1.05 * np.max(np.abs(np.diff(own)))
         # second difference: the incoming dynamics bend the command, but no more than tracking does
         assert np.max(np.abs(np.diff(win, 2))) <= 1.5 * np.max(np.abs(np.diff(own, 2)))
+
+
+def test_switch_waits_for_the_window():
+    """Default build: the request of the runs above (warm-up ending at the lobe's steepest point)
+    hands over at the first index of the cam's window (render.handover_window), the command there
+    exactly what the outgoing controller would have sent."""
+    iA = _names().index("A")
+    ev = {T0 - W: pr.encode_set_controller(2, iA)}
+    n = T0 + 2 * N
+    r, stay = _run(ev, n=n, config=()), _run({}, n=n, config=())
+    ok = fw.handover_window(fx.make_model()["cam"]["table_m"], 40, 0.01, 2)
+    first = next(i for i in range(PH, PH + N) if ok[i % N])
+    sw0 = int(np.flatnonzero(np.diff(r["controller"]))[0]) + 1
+    assert sw0 == T0 - PH + first
+    assert np.all(r["controller"][T0:sw0] == r["controller"][T0 - 1])       # still the outgoing, warmed up
+    assert abs(r["v"][sw0] - stay["v"][sw0]) < 1e-12
 
 
 def test_replayed_command_carries_the_learned_correction(runs):

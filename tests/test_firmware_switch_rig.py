@@ -41,7 +41,7 @@ def lib(suite, tmp_path_factory):
     return fw.build_host_library(model, tmp_path_factory.mktemp("fw-rig"))
 
 
-def _run(lib, names, start: str, events: dict, n: int = T_END, keep=None) -> np.ndarray:
+def _run(lib, names, start: str, events: dict, n: int = T_END, keep=None, ctl=None) -> np.ndarray:
     h = fw.HostFirmware(lib)
     if keep is not None:
         h.set_rc_transfer(keep)
@@ -56,6 +56,8 @@ def _run(lib, names, start: str, events: dict, n: int = T_END, keep=None) -> np.
         h.set_inputs(enc, int(master[k]))
         v = h.step()
         e[k] = h._sig.e_m
+        if ctl is not None:
+            ctl.append(int(h._sig.controller))
         enc = int(round(rig.step(v).encoder_m / M_PER_COUNT))
         if k % 256 == 255:
             h.read_tx()
@@ -70,9 +72,14 @@ def test_switch_transients_stay_within_the_incoming_steady_error(lib, suite):
     w = fw.DEFAULT_CONFIG["switch_warmup_ticks"]
     ev = {T0 - w: pr.encode_set_controller(2, names.index("A")),
           T1 - w: pr.encode_set_controller(3, names.index("F"))}
-    sw = np.abs(_run(lib, names, "F", ev))
+    ctl = []
+    sw = np.abs(_run(lib, names, "F", ev, ctl=ctl))
     stay = {name: np.abs(_run(lib, names, name, {})) for name in ("A", "F")}
-    assert_switch_transients(sw, stay, (("F->A", T0, "A"), ("A->F", T1, "F")), N)
+    # requested so that the warm-up ends at the lobe's steepest point (T0, T1): the firmware hands
+    # over at the start of the cam's quiet window (hc_ctrl.c take_over), judged from there
+    h0, h1 = (int(j) + 1 for j in np.flatnonzero(np.diff(ctl)))
+    assert T0 <= h0 < T0 + N and T1 <= h1 < T1 + N and h0 - T0 == h1 - T1
+    assert_switch_transients(sw, stay, (("F->A", h0, "A"), ("A->F", h1, "F")), N)
     # the switches did something: before them the error is F's, after the first one A's
     assert sw[T0 - 10 * N:T0].max() == pytest.approx(stay["F"][T0 - 10 * N:T0].max())
 
@@ -85,8 +92,10 @@ def test_default_transfer_mode_is_the_one_measured_better(lib, suite):
           T1 - w: pr.encode_set_controller(3, names.index("F"))}
     worst = {}
     for keep in (True, False):
-        e = _run(lib, names, "F", ev, keep=keep)
-        worst[keep] = np.max(np.abs(e[T0:T0 + 10 * N])) + np.max(np.abs(e[T1:T1 + 10 * N]))
+        ctl = []
+        e = _run(lib, names, "F", ev, keep=keep, ctl=ctl)
+        h0, h1 = (int(j) + 1 for j in np.flatnonzero(np.diff(ctl)))     # the handovers (the cam's window)
+        worst[keep] = np.max(np.abs(e[h0:h0 + 10 * N])) + np.max(np.abs(e[h1:h1 + 10 * N]))
     print(f"\nsum of the worst errors in 10 revolutions after each switch: keep {worst[True] * 1e6:.0f} um, "
           f"reset {worst[False] * 1e6:.0f} um")
     default_keep = bool(fw.DEFAULT_CONFIG["rc_transfer_default"])
