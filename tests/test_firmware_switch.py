@@ -80,7 +80,7 @@ def test_switch_waits_for_the_window():
     ev = {T0 - W: pr.encode_set_controller(2, iA)}
     n = T0 + 2 * N
     r, stay = _run(ev, n=n, config=()), _run({}, n=n, config=())
-    ok = fw.handover_window(fx.make_model()["cam"]["table_m"], 40, 0.01, 2)
+    ok = fw.handover_flags(fx.make_model())
     first = next(i for i in range(PH, PH + N) if ok[i % N])
     sw0 = int(np.flatnonzero(np.diff(r["controller"]))[0]) + 1
     assert sw0 == T0 - PH + first

@@ -260,7 +260,10 @@ def test_switch_f_a_f_on_the_target(default_suite_file):
             return v, cam[k % n] - enc * m_per_count
         stay[name] = np.abs(loop(hstep, hcmd, name, {}))
     from testsupport.fw_fixtures import assert_switch_transients
-    assert_switch_transients(sw, stay, (("F->A", t0, "A"), ("A->F", t1, "F")), n, " on the target")
+    # the warm-up ends at t0, t1; the firmware hands over at the start of the cam's window
+    ok = firmware.handover_flags(model)
+    h0, h1 = (t + next(j for j in range(n) if ok[(t + j) % n]) for t in (t0, t1))
+    assert_switch_transients(sw, stay, (("F->A", h0, "A"), ("A->F", h1, "F")), n, " on the target")
     # before the first switch the target ran F exactly as the float32 host build does
     assert np.array_equal(sw[:t0 - w], stay["F"][:t0 - w])
     assert not np.array_equal(sw[t0:t1], stay["F"][t0:t1])

@@ -171,6 +171,19 @@ def handover_window(table_m, margin: int, accel_frac: float, entry: int | None =
     return [int(a == min(acc)) for a in acc]
 
 
+def handover_flags(model: dict, config: dict | None = None) -> list[int]:
+    """The build's hc_handover_ok table: handover_window on the model's cam, the margin the transfer's
+    length (rebase_tau_s) in table indices at the design's speed (rc period N ticks a revolution), each
+    window's first indices as many as a tick advances at the top master speed."""
+    cfg = {**DEFAULT_CONFIG, **(config or {})}
+    n = int(model["cam"]["n"])
+    if not cfg["switch_window"]:
+        return [1] * n
+    margin = int(math.ceil(cfg["rebase_tau_s"] / model["dt"] * n / _sizes(model)["rc_n"]))
+    entry = int(math.ceil(n / master_block(model)["lag_min"]))
+    return handover_window(model["cam"]["table_m"], margin, cfg["switch_window_accel"], entry)
+
+
 def _crc_entry(i: int) -> int:
     crc = i << 8
     for _ in range(8):
@@ -235,12 +248,8 @@ def render(model: dict, target: str, out_dir, config: dict | None = None) -> lis
     cfg["rebase_decay"] = math.exp(-model["dt"] / cfg["rebase_tau_s"])
     cfg["rebase_ticks"] = int(round(5 * cfg["rebase_tau_s"] / model["dt"]))
     _derive_config(cfg, model)
-    # the transfer's length in table indices at the design's speed (rc period N ticks a revolution)
-    margin = int(math.ceil(cfg["rebase_tau_s"] / model["dt"] * model["cam"]["n"] / _sizes(model)["rc_n"]))
+    cfg["handover_ok"] = handover_flags(model, cfg)
     mb = master_block(model)
-    entry = int(math.ceil(model["cam"]["n"] / mb["lag_min"]))     # table indices a tick advances at the top speed
-    cfg["handover_ok"] = (handover_window(model["cam"]["table_m"], margin, cfg["switch_window_accel"], entry)
-                          if cfg["switch_window"] else [1] * int(model["cam"]["n"]))
     cfg["switch_window_max_wait"] = int(math.ceil(mb["lag_max"])) + 1     # a revolution at the slowest speed
     if model.get("selection") is None:
         raise InputError("firmware model has no selection table (made by an older generator): build it again")
