@@ -140,15 +140,18 @@ def build_firmware_model(suite: dict, controllers: list[str], cam_table_m: np.nd
     recs = _controller_records(suite)
     if not controllers:
         raise InputError("no controllers selected")
+    bands, band_of, board = _bands(suite, controllers)
+    if bands:
+        controllers = [c for b in bands for c in b.pop("keys")]
     unknown = [c for c in controllers if c not in recs]
     if unknown:
         raise InputError(f"controllers {', '.join(unknown)} not in the suite (has {', '.join(sorted(recs))})")
     if len(set(controllers)) != len(controllers):
         raise InputError("a controller is selected twice")
-    if len(controllers) > 16:
-        raise InputError("at most 16 controllers can be generated")
+    if len(controllers) > MAX_CONTROLLERS:
+        raise InputError(f"at most {MAX_CONTROLLERS} controllers can be generated, {len(controllers)} asked")
     try:
-        protocol.encode_names(controllers)          # the board reports them in PONG
+        protocol.encode_names(pong_names(board) if board else controllers)   # the board reports them in PONG
     except ValueError as exc:
         raise InputError(str(exc)) from None
     cam = np.asarray(cam_table_m, float)
@@ -169,17 +172,58 @@ def build_firmware_model(suite: dict, controllers: list[str], cam_table_m: np.nd
         if ticks_per_rev(hi) < rc["g_lead"] + 2:
             raise InputError(f"controller {name}: at {hi:g} r/min a revolution ({ticks_per_rev(hi):.4g} ticks) "
                              f"is shorter than the repetitive advance {rc['g_lead']} + 2 (lower the top speed)")
-        out.append({"name": name, "sos": _sos_rows(name, rec["kfb_sos"]),
+        out.append({"name": board[len(out)] if board else name, "sos": _sos_rows(name, rec["kfb_sos"]),
                     "rc": rc, "ff": _ff_record(name, plug["ff"])})
     model = {
         "schema": SCHEMA, "suite_hash": str(suite_hash), "generator_version": GENERATOR_VERSION,
         "dt": DT_S, "cam": {"n": int(cam.size), "table_m": _floats(cam)},
         "u_limit_m": float(u_limit_m), "controllers": out,
-        "selection": selection.build_selection(recs, list(controllers), cam, validation),
+        "selection": selection.build_selection(recs, list(controllers), cam, validation, band_of=band_of),
         "master": {"rpm_min": lo, "rpm_max": hi, "interp": int(interp)},
     }
+    if bands:
+        model["bands"] = bands
+        model["pong_names"] = ",".join(pong_names(board))
     record(model)
     return model
+
+
+MAX_CONTROLLERS = 32     # controllers a board carries (a banded board: bands x ranges)
+
+
+def pong_names(board: list[str]) -> list[str]:
+    """What a banded board reports in PONG `names`: one band's range names (its board names are
+    range and band index, "F1"; supervisor.safety.controller_names expands them again)."""
+    out = []
+    for n in board:
+        if n[0] in out:
+            break
+        out.append(n[0])
+    return out
+
+
+def _bands(suite: dict, controllers: list[str]):
+    """([band records of the model], [band of each controller], [board names]) of a banded suite
+    (schema hydracam-suite/2), ([], None, None) of a one-band suite.  A banded board carries every
+    band's controllers, band by band in the suite's order and the same ranges in each (index =
+    band x ranges + range: set_condition moves a manual choice to the same range of the new band);
+    its board names are range and band index ("F0", "A1")."""
+    if not suite.get("bands"):
+        return [], None, None
+    if sorted(controllers) != sorted(suite["controllers"]):
+        raise InputError("a banded suite's firmware carries every band's controllers (--controllers all)")
+    bands, band_of, board = [], [], []
+    for i, b in enumerate(suite["bands"]):
+        rngs = sorted(b["controllers"])
+        keys = [b["controllers"][r] for r in rngs]
+        rec = {"name": b["name"], "keys": keys, "controllers": list(range(len(board), len(board) + len(keys)))}
+        for k in ("oil_temp_c", "mass_kg"):
+            if k in b.get("ranges", {}):
+                rec[k] = [float(x) for x in b["ranges"][k]]
+        bands.append(rec)
+        band_of += [i] * len(keys)
+        board += [f"{r}{i}" for r in rngs]
+    return bands, band_of, board
 
 
 def record(model: dict) -> records.FirmwareModel:
