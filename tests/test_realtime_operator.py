@@ -209,12 +209,11 @@ def long_run(long_board, default_suite_file, tmp_path_factory):
 
 
 XFAIL_TRANSIENTS = pytest.mark.xfail(strict=False, reason=(
-    "measured 2026-12-18 against the same noise (the kept replays), five runs: 1-4 of the 12-14 "
-    "switches of a run exceed the incoming controller's own error plus spread, by 0.1-3 um mostly and "
-    "by 5-11 um on some switches to F or E (A->F handed over at table index 122: 25.6 against "
-    "18.0 + 2.2 um; in auto: A->F at 126: 31.2 against 21.6 + 3.4, at 195: 29.3 against 20.4 + 2.8, "
-    "A->E at 97: 25.8 against 14.3 + 2.0); which ones depends on where the keys land; the 60 s run "
-    "had 4 of 4 within; issue 30 stays open on it (docs/operator.md, section 6)"))
+    "measured 2026-12-18 against the same noise (the kept replays): before the handover window five runs "
+    "had 1-4 of 12-14 switches over, by 5-11 um where the handover landed on the lobe (A->E at index 97: "
+    "25.8 against 14.3 + 2.0 um); with it (every handover at index 181) one run had 13 of 14 within and "
+    "A->E (auto) at 0.8 after 5 s 15.7 against 13.5 + 1.9 um; the phase map on rig seed 1 stays over "
+    "by 2.5-3.8 um (issue 30 open on it, docs/operator.md section 7)"))
 
 
 def test_the_real_time_run_is_the_boards_own_and_has_no_fault(real_time_run):
