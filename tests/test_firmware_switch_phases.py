@@ -6,7 +6,9 @@ the handover (tests/testsupport/fw_fixtures.py assert_switch_transients, the bat
 The firmware hands a warmed-up switch over only at the start of the cam's quiet window
 (render.handover_window, hc_ctrl.c take_over): measured before that rule (switch_window 0, the
 handover where the warm-up ends), 18 of these 50 phases were over on rig seed 0 (A->F at 1.0
-handed over at index 120: 37.0 against 21.1 + 3.4 um), docs/operator.md section 7."""
+handed over at index 120: 37.0 against 21.1 + 3.4 um), docs/operator.md section 7.  The periodic offset
+is the mean of the warm-up's last 3 revolutions (switch_record_revs): with one revolution every switch
+to F or E on rig seed 1 was over (A->F at 1.0: 17.8 against 12.7 + 1.3 um), section 8."""
 import shutil
 
 import numpy as np
@@ -58,12 +60,7 @@ def test_every_request_phase_hands_over_within_the_incoming_steady_error(default
 
 
 @pytest.mark.acceptance
-@pytest.mark.parametrize("seed", [
-    pytest.param(1, marks=pytest.mark.xfail(strict=False, reason=(
-        "measured 2026-12-18: on rig seed 1 the switches to F and E stay over at every phase by the same "
-        "amount (A->F at 1.0: 17.8 against 12.7 + 1.3 um; A->E auto at 0.8: 15.3-15.9 against 12.1 + 0.9): "
-        "not the handover's phase (issue 30, docs/operator.md section 7)"))),
-    2])
+@pytest.mark.parametrize("seed", [1, 2])
 def test_other_rig_seeds(default_suite, seed):
     over, label, x = _map(default_suite, seed)
     assert over <= 0.0, (f"{label} requested at index {x['request']}: transient {x['transient'] * 1e6:.1f} um "

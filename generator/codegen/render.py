@@ -67,7 +67,11 @@ DEFAULT_CONFIG = {
     "rebase_tau_s": 0.02,
     "fade_ticks": 200,
     "rc_transfer_default": 1,       # keep the repetitive memory on a switch (0 resets it); measured on the rig: tests/test_firmware_switch_rig.py
-    "switch_warmup_ticks": 400,     # shadow run of the incoming K_fb before it takes over (2 revolutions)
+    "switch_warmup_ticks": 800,     # shadow run of the incoming K_fb before it takes over (4 revolutions: the
+                                    # first for its start from zero, then switch_record_revs recorded)
+    "switch_record_revs": 3,        # the periodic offset: the mean of the warm-up's last 3 revolutions (one
+                                    # replayed the LVDT noise and pump ripple of that revolution: issue 30,
+                                    # docs/operator.md section 8)
     "switch_window": 1,             # 1: a warmed-up switch hands over only where the cam is quiet (handover_window);
                                     # 0: as soon as the warm-up ends (issue 30, docs/operator.md section 7)
     "switch_window_accel": 0.01,    # quiet: |r''| at most this fraction of the cam's peak |r''| ...

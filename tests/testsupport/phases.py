@@ -1,5 +1,5 @@
 """The handover-phase map (issue 30): one switch request moved over the cycle, on the board of
-`emulate --serve` (sim.realtime's build: the same library, rig and link), each run exact and
+`emulate --serve` (sim.boards.realtime's build: the same library, rig and link), each run exact and
 judged against a run that keeps the incoming controller with the same noise (rig seed, scale
 commands at the same ticks), over the 10 revolutions after the switch completes."""
 from __future__ import annotations
@@ -15,8 +15,8 @@ SETTLE = 40 * N                 # the outgoing (and the kept run) settled this l
 
 def board(suite, seed: int = 0, config: dict | None = None):
     """A fresh emulated board + rig, as RealtimeEmulator._build makes it (config: firmware keys on top)."""
-    from sim import emulator as em
-    from sim.realtime import RealtimeEmulator
+    from sim.boards import emulator as em
+    from sim.boards.realtime import RealtimeEmulator
     rt = RealtimeEmulator(suite, controllers=list(CONTROLLERS), port=None, seed=seed)
     if not config:
         return rt._build()
@@ -61,7 +61,9 @@ def phase_map(suite, scale: float, outgoing: str, incoming: str, auto: bool, pha
     base = {0: pr.encode_set_controller(0xF0, names.index(outgoing))}
     if scale != 1.0:
         base[1] = pr.encode_set_cam_scale(0xF1, scale)
-    n_ticks = SETTLE + max(phases) + 3 * N + 10 * N + N
+    from generator.codegen.render import DEFAULT_CONFIG
+    warmup = (config or {}).get("switch_warmup_ticks", DEFAULT_CONFIG["switch_warmup_ticks"])
+    n_ticks = SETTLE + max(phases) + warmup + N + 10 * N + N
     kept_cmds = dict(base)
     kept_cmds[0] = pr.encode_set_controller(0xF0, names.index(incoming))
     kept = run(board(suite, seed, config), kept_cmds, n_ticks)
