@@ -133,3 +133,25 @@ def test_plugins_toggle_bumpless():
     u_rc = r["u_rc"][t_off - 5:t_off + 300]
     assert np.all(r["u_rc"][t_off + fw.DEFAULT_CONFIG["fade_ticks"] + 1:] == 0.0)
     assert np.max(np.abs(np.diff(u_rc))) <= 1.5 * np.max(np.abs(np.diff(r["u_rc"][t_off - 2 * N:t_off]))) + 1e-9
+
+
+def test_each_cam_table_has_its_own_handover_window(tmp_path):
+    """select_cam's tables (issue 30): each has its own hc_handover_ok row, from its own cam; on
+    table 1 (the cam rolled by 50 indices) a switch requested like the one above hands over at the
+    first index of table 1's window, not of table 0's."""
+    from generator.codegen.fwmodel import build_firmware_model
+    from generator.codegen.toolchain import stored_host_library
+    cam = fx.cam_table()
+    suite = fx.make_suite()
+    model = build_firmware_model(suite, _names(), cam, suite_hash=suite["content_hash"],
+                                 cam_alt_m=[np.roll(cam, 50)])
+    ok0, ok1 = fw.handover_flags(model), fw.handover_flags(model, None, 1)
+    assert ok1 == [int(x) for x in np.roll(ok0, 50)] and ok1 != ok0
+    h = fw.HostFirmware(stored_host_library(model, "host", {}))
+    h.command(pr.encode_set_controller(1, _names().index("F")))
+    iA = _names().index("A")
+    ev = {10 * N: pr.encode_select_cam(4, 1, 0.0), T0 - W: pr.encode_set_controller(2, iA)}
+    r = fx.c_closed_loop(h, T0 + 2 * N, ev)
+    sw0 = int(np.flatnonzero(np.diff(r["controller"]))[0]) + 1
+    first = next(i for i in range(PH, PH + N) if ok1[i % N])
+    assert sw0 == T0 - PH + first and not ok0[sw0 % N]

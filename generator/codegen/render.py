@@ -176,17 +176,19 @@ def handover_window(table_m, margin: int, accel_frac: float, entry: int | None =
     return [int(a == min(acc)) for a in acc]
 
 
-def handover_flags(model: dict, config: dict | None = None) -> list[int]:
-    """The build's hc_handover_ok table: handover_window on the model's cam, the margin the transfer's
-    length (rebase_tau_s) in table indices at the design's speed (rc period N ticks a revolution), each
-    window's first indices as many as a tick advances at the top master speed."""
+def handover_flags(model: dict, config: dict | None = None, table: int = 0) -> list[int]:
+    """The build's hc_handover_ok row of one cam table (0: the cam, 1...: select_cam's alternatives):
+    handover_window on that table, the margin the transfer's length (rebase_tau_s) in table indices at
+    the design's speed (rc period N ticks a revolution), each window's first indices as many as a tick
+    advances at the top master speed."""
     cfg = {**DEFAULT_CONFIG, **(config or {})}
     n = int(model["cam"]["n"])
     if not cfg["switch_window"]:
         return [1] * n
+    tables = [model["cam"]["table_m"], *model["cam"].get("alt_m", [])]
     margin = int(math.ceil(cfg["rebase_tau_s"] / model["dt"] * n / _sizes(model)["rc_n"]))
     entry = int(math.ceil(n / master_block(model)["lag_min"]))
-    return handover_window(model["cam"]["table_m"], margin, cfg["switch_window_accel"], entry)
+    return handover_window(tables[table], margin, cfg["switch_window_accel"], entry)
 
 
 def _crc_entry(i: int) -> int:
@@ -254,6 +256,7 @@ def render(model: dict, target: str, out_dir, config: dict | None = None) -> lis
     cfg["rebase_ticks"] = int(round(5 * cfg["rebase_tau_s"] / model["dt"]))
     _derive_config(cfg, model)
     cfg["handover_ok"] = handover_flags(model, cfg)
+    cfg["handover_ok_tables"] = [handover_flags(model, cfg, k) for k in range(1 + len(model["cam"].get("alt_m", [])))]
     mb = master_block(model)
     cfg["switch_window_max_wait"] = int(math.ceil(mb["lag_max"])) + 1     # a revolution at the slowest speed
     if model.get("selection") is None:
