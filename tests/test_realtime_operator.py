@@ -209,11 +209,12 @@ def long_run(long_board, default_suite_file, tmp_path_factory):
 
 
 XFAIL_TRANSIENTS = pytest.mark.xfail(strict=False, reason=(
-    "measured 2026-12-18 against the same noise (the kept replays): before the handover window five runs "
-    "had 1-4 of 12-14 switches over, by 5-11 um where the handover landed on the lobe (A->E at index 97: "
-    "25.8 against 14.3 + 2.0 um); with it (every handover at index 181) one run had 13 of 14 within and "
-    "A->E (auto) at 0.8 after 5 s 15.7 against 13.5 + 1.9 um; the phase map on rig seed 1 stays over "
-    "by 2.5-3.8 um (issue 30 open on it, docs/operator.md section 7)"))
+    "measured 2026-12-18 against the same noise (the kept replays): with the 3-revolution periodic offset "
+    "(switch_record_revs 3) one run had 14 of 14 within (worst A->F at 1.0 after 20 s, 27.9 against 24.3 + 4.2 "
+    "um); before it 13 of 14 (A->E auto at 0.8 after 5 s 15.7 against 13.5 + 1.9). Each run lands its "
+    "handovers on other noise (the applied ticks vary with the load): on the batch board over rig seeds 0-9, "
+    "2 of 30 switches into F or E are still over (seed 4, by up to 1.0 um), so a run of 7 such switches "
+    "can miss (issue 30, docs/operator.md section 8)"))
 
 
 def test_the_real_time_run_is_the_boards_own_and_has_no_fault(real_time_run):
