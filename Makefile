@@ -26,12 +26,14 @@ demo: $(STAMP)
 	$(BIN)/hydracam demo
 
 # Tests in tiers (markers: tests/conftest.py): `make check` = unit + integration, the inner loop;
-# `make test` = every tier (the acceptance criteria too), what .ci/run calls.  Two xdist workers,
-# one xdist group each at a time (a module, or one parameter of a long one: module fixtures stay in
+# `make test` = every tier (the acceptance criteria too), what .ci/run calls.  Three xdist workers
+# on the two cores (the real-time, socket and QEMU-supervised tests wait on the wall clock for
+# minutes at a fifth of a core: with two workers one core idled through them, 151 % CPU over the
+# run), one xdist group each at a time (a module, or one parameter of a long one: module fixtures stay in
 # one process), longest first in the order tests/conftest.py gives (hence no reorder); designs and
 # builds come from the artefact store (build/cache, or HYDRACAM_CACHE), made once by whichever
 # worker asks first.
-PYTEST_WORKERS ?= 2
+PYTEST_WORKERS ?= 3
 PYTEST_PAR = -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 test: $(STAMP)

@@ -70,3 +70,18 @@ def test_performance_weight_eq15():
     Wp = perf_weight(0.1)
     assert Wp.freqresp(np.array([0.0]))[0].real == pytest.approx(3200.0)
     assert abs(Wp.freqresp(np.array([0.1j]))[0]) == pytest.approx(3200 / np.sqrt(2))
+
+
+def test_freqresp_is_the_per_point_solve_to_the_bit():
+    """Ss.freqresp solves every point's (x I - A) v = B in one batched call: the numbers must be
+    those of one LAPACK solve per point (what it did before), bit for bit, or every design moves."""
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 5, 8, 13, 21):
+        A, B, C, D = rng.normal(size=(n, n)), rng.normal(size=(n, 1)), rng.normal(size=(1, n)), rng.normal(size=(1, 1))
+        x = np.r_[1j * np.geomspace(1.0, 1e4, 60), np.exp(1j * np.linspace(0.0, np.pi, 60))]
+        sys_ = Ss(A, B, C, D, None)
+        per_point = np.array([(C @ np.linalg.solve(xk * np.eye(n) - A, B))[0, 0] + D[0, 0] for xk in x])
+        got = sys_.freqresp(x)
+        assert got.shape == x.shape
+        assert np.array_equal(got.view(np.uint64), per_point.view(np.uint64)), n
+    assert np.all(Ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[2.5]]), None).freqresp([1j, 2j]) == 2.5)

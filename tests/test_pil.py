@@ -177,6 +177,7 @@ def test_instruction_count_is_instructions_not_time(fixture_model):
 
 
 # --- the designed suite ---------------------------------------------------------------------------
+@pytest.mark.acceptance      # minutes of per-tick QEMU round trips: not in `make check`
 def test_pil_table3_case_agrees_with_emulate_batch(default_suite_file, capsys):
     """The issue's case: F at full scale, lock-step on the target: max, RMS and cycle-to-cycle error
     within 2 % of emulate --batch (the five-cycle spreads are printed; README "Processor-in-the-
@@ -197,6 +198,7 @@ def test_pil_table3_case_agrees_with_emulate_batch(default_suite_file, capsys):
     assert doc["hc_step_instructions_mean"] > 0
 
 
+@pytest.mark.acceptance      # minutes of per-tick QEMU round trips: not in `make check`
 def test_switch_f_a_f_on_the_target(default_suite_file):
     """F -> A -> F on the M4 (board defaults: 200-tick fades, 400-tick warm-up) against the rig:
     each transient within the incoming controller's own steady error (its max over the same ten

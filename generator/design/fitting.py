@@ -162,7 +162,7 @@ def fit_nominal(freqs_hz, p_o, m=None, *, n_starts: int = 12, seed: int = 0,
         r = np.log(_model_response(x, s) / p_o)
         # No unobserved resonance: beyond the band the model must not rise above its edge value.
         rise = np.log(np.abs(_model_response(x, s_ext))) - np.log(np.abs(_model_response(x, s[-1:])))
-        return np.r_[r.real * wt, r.imag * wt, 10.0 * np.maximum(rise, 0.0)]
+        return np.concatenate((r.real * wt, r.imag * wt, 10.0 * np.maximum(rise, 0.0)))   # not np.r_: 7 % of a design
 
     def solve(x0, lo, hi):
         x0 = np.clip(x0, lo + 1e-6, hi - 1e-6)
@@ -268,10 +268,10 @@ def fit_wr(freqs_hz, m, seed: int = 0, plant=None, edge_m: float | None = None) 
     log_low = np.full(w_low.size, np.log(m_data[0]))
 
     def shape(y):  # log|H(jw)| of the unit-gain shape, y = log [wz, zz, wp, zp]
-        return _wr_logmag(np.r_[0.0, y], w)
+        return _wr_logmag(np.concatenate(([0.0], y)), w)
 
     def shape_low(y):
-        return _wr_logmag(np.r_[0.0, y], w_low)
+        return _wr_logmag(np.concatenate(([0.0], y)), w_low)
 
     if plant is None:
         def objective(y):

@@ -69,9 +69,14 @@ class Ss:
         if n == 0:
             out[:] = self.D[0, 0]
             return out
-        # Diagonalise-free evaluation via Hessenberg form is overkill here: n <= ~20.
-        for k, xk in enumerate(x):
-            out[k] = (self.C @ np.linalg.solve(xk * np.eye(n) - self.A, self.B))[0, 0] + self.D[0, 0]
+        # Diagonalise-free evaluation via Hessenberg form is overkill here: n <= ~20.  One batched
+        # solve (LAPACK gesv on each point's matrix, as a call per point did: the same numbers to
+        # the bit, tests/test_hinf.py) instead of a Python loop of solves: this loop was a quarter
+        # of a range's design time.
+        eye = np.eye(n)
+        sol = np.linalg.solve(x[:, None, None] * eye - self.A, np.broadcast_to(self.B, (x.size, n, 1)))
+        for k in range(x.size):
+            out[k] = (self.C @ sol[k])[0, 0] + self.D[0, 0]
         return out
 
 
