@@ -83,3 +83,22 @@ def test_nominal_fit_weight_falls_with_the_standard_error():
     w0 = fitting._weights(p, m)
     w1 = fitting._weights(p, m, rel_se=np.array([0.0, 0.05, 0.1, 1.0, 2.0]))
     assert w1[0] == pytest.approx(w0[0]) and np.all(np.diff(w1) < 0)
+
+
+def test_output_noise_separates_the_additive_part_from_what_follows_the_drive():
+    """(se A)^2 = n^2 + c^2 A^2 over the sweeps: n^2 T / 2 is the non-repeating PSD the design ranks
+    k_r with (generator.design.measured_error.output_noise)."""
+    from generator.design.measured_error import ANALYZER_WINDOW_S, output_noise
+    f = np.geomspace(1, 500, 16)
+    amps = np.array([0.5, 1.0, 2.0, 3.0, 4.0, 5.0])
+    n = 3e-7 * (1 + f / 100)                     # m, additive: the same in every sweep
+    c = 2e-3 * np.ones(f.size)                   # follows the drive
+    a_m = amps[:, None] * 1e-3
+    se = np.sqrt(n ** 2 + (c * a_m) ** 2) / a_m
+    frf = FrfSet(amps, f, np.ones((amps.size, f.size), complex), std_err=se)
+    rec = output_noise(frf)
+    t_w = np.maximum(ANALYZER_WINDOW_S, 2 / f)
+    assert np.allclose(rec.psd_m2_hz, n ** 2 * t_w / 2, rtol=1e-6)
+    one = output_noise(frf.select([2.0]))        # one sweep cannot tell them apart: all of it counts
+    assert np.allclose(one.psd_m2_hz, (se[2] * 2e-3) ** 2 * t_w / 2, rtol=1e-12)
+    assert output_noise(FrfSet(amps, f, frf.response)) is None

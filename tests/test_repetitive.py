@@ -180,3 +180,70 @@ def test_controller_state_and_buffer():
     assert np.allclose(out[des.n - des.lead: des.n - des.lead + g.size], g)
     c.reset()
     assert np.allclose(c.run(np.zeros(20)), 0)
+
+
+# --- the learning-gain rule (generator.design.plugins: k_r of least predicted error) -------------
+
+def test_worst_phase_gain_is_the_closed_form():
+    """The memory's gain on non-repeating error at its worst phase: (1 + Q) / (1 + Q (1 - k_r)) for
+    real Q and M T_o = k_r, 2 / (2 - k_r) at Q = 1; its mean power over phase is
+    1 + |b - Q|^2 / (1 - |b|^2), b = Q (1 - k_r), also 2 / (2 - k_r) at Q = 1."""
+    from generator.design import plugins
+    q = np.array([1.0, 0.9, 0.5, 0.0])
+    for k in (0.5, 0.35, 0.25):
+        g = plugins.worst_phase_gain(q, np.full(q.size, k))
+        assert np.allclose(g, (1 + q) / (1 + q * (1 - k)), rtol=1e-12)
+        assert g[0] == pytest.approx(2 / (2 - k), rel=1e-12)
+        e = np.exp(1j * plugins._PHASES)
+        b = 1 - k
+        assert np.mean(np.abs(1 - e) ** 2 / np.abs(1 - b * e) ** 2) == pytest.approx(2 / (2 - k), rel=1e-9)
+    # complex M T_o (a phase error of the loop): the worst phase is no longer pi, the grid finds it
+    mt = np.array([0.5 * np.exp(0.6j)])
+    phi = np.linspace(0, 2 * np.pi, 20001)
+    brute = np.max(np.abs(1 - np.exp(1j * phi)) / np.abs(1 - (1 - mt[0]) * np.exp(1j * phi)))
+    assert plugins.worst_phase_gain(np.array([1.0]), mt)[0] == pytest.approx(brute, rel=1e-3)
+
+
+def _loop_with_narrow_q(k_r):
+    # T_o of the module's loop; Q sharp-100Hz cuts inside the cam's harmonics (10 Hz apart at 600 r/min)
+    taps = dict(rp.Q_CANDIDATES)["sharp-100Hz"]
+    return rp.design(B_CL, A_CL, D, n=200, q_taps=taps, k_r=k_r)
+
+
+def test_predicted_error_trades_the_cams_residual_against_the_noise():
+    """With Q below the cam's upper harmonics, a smaller k_r leaves more of the cam unlearned (the
+    repeatable part grows) and amplifies less non-repeating error; the rule picks by the sum."""
+    from generator.design import plugins, zpetc
+    ff = zpetc.design([0.2, 0.3], [1.0, -0.5], 1)      # P_o with a zero at -1.5: ZPETC leaves a gain error
+    f = np.geomspace(1, 500, 64)
+    quiet = plugins.NoiseRecord(f, np.full(f.size, 1e-20))
+    loud = plugins.NoiseRecord(f, np.full(f.size, 1e-10))
+    amp = 4.7e-3
+    rows = {k: (plugins.predicted_error_rms(_loop_with_narrow_q(k), ff, quiet, amp),
+                plugins.predicted_error_rms(_loop_with_narrow_q(k), ff, loud, amp))
+            for k in plugins.K_R_CANDIDATES}
+    reps = [rows[k][0][1] for k in plugins.K_R_CANDIDATES]            # largest k_r first
+    nrs = [rows[k][1][2] for k in plugins.K_R_CANDIDATES]
+    assert reps[0] < reps[1] < reps[2]
+    assert nrs[0] > nrs[1] > nrs[2]
+    for a, b in rows.values():
+        assert a[1] == b[1]                                           # the cam's part ignores the noise
+        assert b[0] == pytest.approx(np.hypot(b[1], b[2]), rel=1e-12)
+    best_quiet = min(plugins.K_R_CANDIDATES, key=lambda k: rows[k][0][0])
+    best_loud = min(plugins.K_R_CANDIDATES, key=lambda k: rows[k][1][0])
+    assert (best_quiet, best_loud) == (max(plugins.K_R_CANDIDATES), min(plugins.K_R_CANDIDATES))
+
+
+def test_choose_robust_q_ranks_the_robustly_stable_gains():
+    from generator.design import plugins
+    omega = np.linspace(0, np.pi, 512)
+    m_cl = np.zeros(omega.size)                    # no uncertainty: every candidate is robustly stable
+    des, name, level, ranking = plugins.choose_robust_q(B_CL, A_CL, D, 200, 1.0, omega, m_cl, 5e-4)
+    assert des.k_r == max(plugins.K_R_CANDIDATES) and ranking == ()    # the former rule: the largest
+    pref = {0.5: 3.0, 0.35: 1.0, 0.25: 2.0}
+    des, name, level, ranking = plugins.choose_robust_q(B_CL, A_CL, D, 200, 1.0, omega, m_cl, 5e-4,
+                                                        rank=lambda d: (pref[d.k_r], 0.0, pref[d.k_r]))
+    assert des.k_r == 0.35 and name.endswith("k_r 0.35")
+    assert [r[0] for r in ranking] == list(plugins.K_R_CANDIDATES) and all(r[1] < 1 for r in ranking)
+    des, *_ = plugins.choose_robust_q(B_CL, A_CL, D, 200, 1.0, omega, m_cl, 5e-4, rank=lambda d: (1.0, 0, 1.0))
+    assert des.k_r == 0.5                          # a tie keeps the larger gain (faster learning)

@@ -51,3 +51,49 @@ def resolved_uncertainty(sub, p_fit: np.ndarray) -> tuple[np.ndarray, np.ndarray
     top = np.asarray(sub.freqs_hz) >= 0.5 * float(sub.freqs_hz[-1])
     edge = float(np.max(m[top])) if np.any(resolved & top) else float(np.max(m))
     return m, resolved, edge
+
+
+ANALYZER_WINDOW_S = 0.25
+"""The analyzer's integration window at each frequency (at least 2 periods): what turns a point's
+standard error into a noise density.  It is the analyzer's setting (sim.analyzer.SweepSettings:
+measure_min_s, measure_periods), not the rig's; a file from another analyzer needs its own."""
+ANALYZER_MIN_PERIODS = 2
+
+
+def output_noise(frf):
+    """The non-repeating output error the sweeps measured, as a one-sided PSD (m^2/Hz) at each
+    frequency, or None for a file without standard errors.
+
+    A point's standard error se (segment averages over a window of duration T) is that of the
+    fundamental of whatever does not repeat segment to segment: E |Y|^2 = 2 G / T for a one-sided
+    PSD G, so G = (se A)^2 T / 2 with A the drive amplitude (the response is output over drive,
+    both in m).  Two parts are told apart by how they follow the drive, sweep by sweep: the
+    additive part (the pump's ripple, the LVDT noise) is the same in every sweep, and the part
+    that grows with the drive (on the default rig se A rises 3-10x from 0.5 to 5 mm at 10-65 Hz and
+    near 150 Hz: the drive's own response still settling, which a steady cam motion repeats)
+    is proportional to A.  Per frequency, (se_i A_i)^2 = n^2 + c^2 A_i^2 is fitted over the file's
+    sweeps (non-negative least squares; all amplitudes and conditions) and n^2 T / 2 is the PSD.
+    A file of one sweep cannot tell them apart: all of it counts as additive."""
+    from scipy.optimize import nnls
+
+    from .plugins import NoiseRecord
+    if frf.std_err is None:
+        return None
+    f = np.asarray(frf.freqs_hz, float)
+    t_w = np.maximum(ANALYZER_WINDOW_S, ANALYZER_MIN_PERIODS / f)
+    se = np.asarray(frf.std_err, float)
+    a_m = np.asarray(frf.amplitudes_mm, float) * 1e-3
+    y = (se * a_m[:, None]) ** 2
+    n2 = np.zeros(f.size)
+    for k in range(f.size):
+        ok = np.isfinite(y[:, k])
+        if not np.any(ok):
+            continue
+        if np.unique(a_m[ok]).size < 2:
+            n2[k] = float(np.mean(y[ok, k]))
+            continue
+        x = np.column_stack([np.ones(ok.sum()), a_m[ok] ** 2])
+        n2[k] = nnls(x, y[ok, k])[0][0]
+    if not np.any(n2 > 0):
+        return None
+    return NoiseRecord(f, n2 * t_w / 2)

@@ -164,9 +164,14 @@ def design_range(frf: FrfSet, name: str, *, seed: int = 0, timeout_s: float = 30
     pz_num, pz_den = _list(gz_tf.num[0][0]), _list(gz_tf.den[0][0])
     plugs = plugins.design_plugins(pz_num, pz_den, kfb_z["num"], kfb_z["den"], wr.num, wr.den,
                                    hinf.T_S, PLUGIN_N, m_freqs_hz=frf.freqs_hz, m_values=m_fit,
-                                   deltas=plant_deviations(frf, sub, p_fit))
+                                   deltas=plant_deviations(frf, sub, p_fit),
+                                   noise=measured_error.output_noise(frf), cam_amp_m=max(amps) * 1e-3)
     log(f"[{name}] plug-ins: repetitive Q = {plugs.q_name} (robust stability level {1 - plugs.q_margin:.3f} < 1), "
         f"ZPETC preview {plugs.ff.preview} samples")
+    if plugs.k_r_ranking:
+        log(f"[{name}] learning gain: predicted RMS error total (repeatable + non-repeating) "
+            + ", ".join(f"k_r {g:g}: {tot * 1e6:.2f} ({rep * 1e6:.2f} + {nr * 1e6:.2f}) um"
+                        for g, _, tot, rep, nr in plugs.k_r_ranking) + f"; k_r {plugs.rc.k_r:g} chosen")
     elapsed = time.perf_counter() - t0
     family = {}
     if frf.conditions is not None:            # the family per condition: its largest deviation from P_o

@@ -70,7 +70,7 @@ class BaselineController:
         omega = np.linspace(0.0, np.pi, plugin_design.N_GRID)
         m = plugin_design.open_loop_bound(omega, entry_a["wr"]["num"], entry_a["wr"]["den"], dt,
                                           unc["freqs_hz"], unc["m_fit"])
-        des, self.q_name, _ = plugin_design.choose_robust_q(b, a, d, n_per_rev, 1.0, omega, m, dt)
+        des, self.q_name, _, _ = plugin_design.choose_robust_q(b, a, d, n_per_rev, 1.0, omega, m, dt)
         self.rc = RepetitiveController(des)
         self.u_limit_m = u_limit_m
         self.preview = 0
