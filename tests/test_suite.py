@@ -71,6 +71,32 @@ def test_repetitive_q_is_robust_on_every_measured_plant(doc, default_frf):
         assert rc["k_r"] in plugins.K_R_CANDIDATES
 
 
+def test_learning_gain_is_the_least_predicted_error(doc, default_frf):
+    """Each controller's k_r is, among the robustly stable candidates of its Q, the one of least
+    predicted steady-state error (plugins.predicted_error_rms), and the stored figures are what
+    the stored design gives.  On the default rig the sweeps' non-repeating error outweighs the
+    cam's unlearned residual at every candidate, so every range takes the smallest gain."""
+    from generator.design import measured_error, plugins, zpetc
+    from generator.design import repetitive as rp
+    noise = measured_error.output_noise(default_frf)
+    for name, r in doc["controllers"].items():
+        rc = r["plugins"]["rc"]
+        cands = rc["k_r_rule"]["candidates"]
+        assert all(c["level"] < 1 for c in cands) and len(cands) >= 1, name
+        chosen = min(cands, key=lambda c: c["predicted_rms_m"])
+        assert rc["k_r"] == chosen["k_r"], name
+        des = rp.design(np.array(rc["b_cl"]), np.array(rc["a_cl"]), rc["d"], rc["n"],
+                        q_taps=rc["q_taps"], k_r=rc["k_r"], split=True)
+        pz = r["nominal_plant"]["discrete"]
+        ff = zpetc.from_discrete_tf(pz["num"], pz["den"], slow_real_max=plugins.ZPETC_SLOW_REAL_MAX)
+        tot, rep, nr = plugins.predicted_error_rms(des, ff, noise, max(r["range_amplitudes_mm"]) * 1e-3,
+                                                   r["kfb_z"]["dt"])
+        assert (tot, rep, nr) == pytest.approx((chosen["predicted_rms_m"], chosen["repeatable_rms_m"],
+                                                chosen["non_repeating_rms_m"]), rel=1e-9)
+        assert rep < nr, name
+        assert rc["k_r"] == min(plugins.K_R_CANDIDATES), (name, cands)
+
+
 def test_sos_and_polynomial_forms_agree(doc):
     for r in doc["controllers"].values():
         kz = r["kfb_z"]

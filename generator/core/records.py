@@ -63,6 +63,21 @@ class ConditionFamily(_Record):
     m: Floats = []
 
 
+class KrCandidate(_Record):
+    """One robustly stable learning gain of the chosen Q and its predicted steady-state error (m)."""
+    k_r: float
+    level: float
+    predicted_rms_m: float
+    repeatable_rms_m: float
+    non_repeating_rms_m: float
+
+
+class KrRule(_Record):
+    """How k_r was chosen (generator.design.plugins.predicted_error_rms)."""
+    rule: str
+    candidates: list[KrCandidate] = []
+
+
 class RcPlugin(_Record):
     """Repetitive plug-in (generator.design.repetitive.RepetitiveDesign as stored)."""
     n: int
@@ -78,6 +93,7 @@ class RcPlugin(_Record):
     q_name: str = ""
     q_margin: float = 0.0
     m_cl_peak: float = 0.0
+    k_r_rule: KrRule | None = None     # absent: a suite of the former rule (the largest stable k_r)
 
 
 class FfPlugin(_Record):
