@@ -170,59 +170,59 @@ def test_board_faults_when_the_master_leaves_the_speed_range(default_suite):
     assert 0.3 < run.k * run.emu.dt < 0.45                  # within a revolution of the step
 
 
-SWEEP_RPM = tuple(range(250, 901, 50))
 LONG = 50                                   # the criteria's 50-cycle means and standard errors
 F32 = "generic-f32"                         # the build that ships (engine c-f32)
 
 
-def _sweep_rows(suite, scale, rig=None):
-    """(rpm, 50-revolution mean RMS, its standard error) at each speed the rig can deliver the
-    cam at (sim.camcheck.capacity_rpm); above it, the run must still complete (a 'failed'
-    verdict, error far beyond eq. 21, is the rig's force limit, not the loop's)."""
-    from sim.camcheck import capacity_rpm
-    from sim.boards.emulator import run_master_case_c
-    from sim.rigparams import load_rig
-    from sim.experiments.tracking import TrackingCase
-    rig = rig or load_rig()
-    cap = capacity_rpm(None, scale, rig)
-    rows = []
-    for rpm in SWEEP_RPM:
-        res = run_master_case_c(suite, TrackingCase("F", scale, long_cycles=LONG), constant(float(rpm)),
-                                rig_params=rig, target=F32)
-        assert res["metrics"], (rpm, res["reason"])                     # it ran (700 r/min included)
-        assert not res["unstable"] or (res.get("failed") and rpm > cap), (rpm, cap, res["reason"])
-        if rpm <= cap:
-            rows.append((rpm, res["long"]["rms_um_mean"], res["long"]["rms_um_se"]))
-    print(json.dumps(rows))
-    return rows
-
-
-def _rises_as_it_slows(rows) -> list:
-    return [(r0, round(m0, 3), r1, round(m1, 3)) for (r0, m0, s0), (r1, m1, s1) in zip(rows, rows[1:])
-            if m0 > 1.1 * m1 + 2 * np.hypot(s0, s1)]
+def _sweep_rows(suite_path, scale, rig=None):
+    """(rpm, 50-revolution mean RMS, its standard error) at each speed of
+    sim.experiments.camming.SWEEP_RPM the rig can deliver the cam at (sim.camcheck.capacity_rpm);
+    above it, the run must still complete (a 'failed' verdict, error far beyond eq. 21, is the
+    rig's force limit, not the loop's).  The cells are store artefacts (speed_sweep): the demo's
+    report draws the same ones (its coarse grid is a subset)."""
+    from sim.experiments.camming import SWEEP_RPM, criterion_rows, speed_sweep
+    rows = speed_sweep(suite_path, SWEEP_RPM, (scale,), rig=rig, engine="c-f32", show_progress=False)
+    for r in rows:
+        assert r["metrics"], (r["rpm"], r["reason"])                     # it ran (700 r/min included)
+        assert not r["unstable"] or (r["failed"] and not r["within_capacity"]), (r["rpm"], r["capacity_rpm"], r["reason"])
+    pairs = criterion_rows(rows, scale)
+    print(json.dumps(pairs))
+    return pairs
 
 
 @pytest.mark.acceptance
 @pytest.mark.parametrize("scale", (pytest.param(1.0, marks=pytest.mark.xfail(
-    strict=True, reason="400 r/min 3.21 um vs 450 r/min 2.74 um (limit 3.19): the pump's 225 Hz ripple is "
+    strict=True, reason="400 r/min 3.24 um vs 450 r/min 2.74 um (limit 3.19): the pump's 225 Hz ripple is "
                         "harmonic 30 of 450 r/min, which the memory learns, and falls between harmonics at "
                         "400 (33.75), where it stays (docs/camming.md)")), 0.1))
-def test_speed_sweep_error_does_not_rise_as_the_master_slows(default_suite, scale):
+def test_speed_sweep_error_does_not_rise_as_the_master_slows(pipeline_suite, scale):
     """F at 250-900 r/min in 50 r/min steps (8 of the 14 are no whole number of ticks a
-    revolution), float32 build: every speed runs, and within the rig's capacity each speed's
-    50-revolution mean RMS is at most 1.1x the next faster one's, within two standard errors."""
-    assert not _rises_as_it_slows(_sweep_rows(default_suite, scale))
+    revolution), float32 build, the demo's suite: every speed runs, and within the rig's capacity
+    each speed's 50-revolution mean RMS is at most 1.1x the next faster one's, within two
+    standard errors."""
+    from sim.experiments.camming import rises_as_it_slows
+    assert not rises_as_it_slows(_sweep_rows(pipeline_suite[1], scale))
 
 
 @pytest.mark.acceptance
-def test_speed_sweep_holds_without_the_pumps_ripple(default_suite):
+def test_speed_sweep_holds_without_the_pumps_ripple(pipeline_suite):
     """The same sweep at full scale on the default rig with its 225 Hz pump ripple removed (a
     supply whose pulsation does not reach the actuator): the ripple, not synchronous with the
     master, is what raised 350/400/550/600 r/min; without it every pair within the capacity holds
     (2.73-3.06 um measured, 3.62 at 650 r/min)."""
+    from sim.experiments.camming import rises_as_it_slows
     from sim.rigparams import load_rig
-    rows = _sweep_rows(default_suite, 1.0, rig=load_rig().with_values(hydraulics_ripple_rel=0.0))
-    assert len(rows) >= 8 and not _rises_as_it_slows(rows)
+    rows = _sweep_rows(pipeline_suite[1], 1.0, rig=load_rig().with_values(hydraulics_ripple_rel=0.0))
+    assert len(rows) >= 8 and not rises_as_it_slows(rows)
+
+
+def test_sweep_criterion_flags_a_rise_and_passes_a_flat_sweep():
+    """The rule the sweep tests and the report's figure share (sim.experiments.camming)."""
+    from sim.experiments.camming import rises_as_it_slows
+    flat = [(300, 3.0, 0.05), (350, 3.1, 0.05), (400, 3.0, 0.05)]
+    assert rises_as_it_slows(flat) == []
+    (miss,) = rises_as_it_slows([(400, 3.24, 0.043), (450, 2.74, 0.076)])
+    assert miss[:2] == (400, 3.24) and miss[4] == pytest.approx(1.1 * 2.74 + 2 * np.hypot(0.043, 0.076), abs=1e-3)
 
 
 def test_rig_capacity_at_the_declared_top_speed():
@@ -239,19 +239,20 @@ def test_rig_capacity_at_the_declared_top_speed():
 
 
 @pytest.fixture(scope="module")
-def steady_600(default_suite):
-    from sim.boards.emulator import run_case_c
-    from sim.experiments.tracking import TrackingCase
-    return run_case_c(default_suite, TrackingCase("F", 1.0, long_cycles=LONG), target=F32)["long"]["rms_um_mean"]
+def steady_600(pipeline_suite):
+    """The sweep's own full-scale 600 r/min cell (the same store artefact)."""
+    from sim.experiments.camming import speed_sweep
+    (row,) = speed_sweep(pipeline_suite[1], (600,), (1.0,), engine="c-f32", show_progress=False)
+    return row["long"]["rms_um_mean"]
 
 
 @pytest.fixture(scope="module")
-def ripple_rms(default_suite):
+def ripple_rms(pipeline_suite):
     from sim.boards.emulator import run_master_case_c
     from sim.experiments.tracking import TrackingCase
     out = {}
     for hz in (1, 2, 5):
-        res = run_master_case_c(default_suite, TrackingCase("F", 1.0, long_cycles=LONG),
+        res = run_master_case_c(pipeline_suite[0], TrackingCase("F", 1.0, long_cycles=LONG),
                                 parse_master(f"ripple:600:0.02:{hz}"), target=F32)
         assert not res["unstable"], (hz, res["reason"])
         out[hz] = res["long"]["rms_um_mean"]
@@ -277,35 +278,32 @@ def test_ripple_rms_within_one_and_a_half_of_steady(ripple_rms, steady_600):
 
 
 @pytest.fixture(scope="module")
-def ramp_run(default_suite):
-    from sim.boards.emulator import MasterRun
-    from sim.experiments.tracking import TrackingCase
-    prof = parse_master("ramp:300:600:10:10")          # 10 s at 300 r/min (50 revolutions) first
-    run = MasterRun(default_suite, TrackingCase("F", 1.0), prof, target=F32)
-    rms = []
-    for _ in range(50 + 75 + 25):
-        e, why = run.run_revs(1)
-        assert not why, why
-        rms.append(float(np.sqrt(np.mean(e ** 2)) * 1e6))
-    end = int(round(prof.rev(np.array([20.0]))[0]))  # the ramp ends at revolution 125
-    return np.array(rms), end
+def ramp_run(pipeline_suite):
+    """The 300 -> 600 r/min ramp (10 s at 300 r/min first) the demo's report draws: the same
+    store artefact (sim.experiments.camming.ramp_run)."""
+    from sim.experiments.camming import ramp_run
+    ramp = ramp_run(pipeline_suite[1], engine="c-f32")
+    assert not ramp["reason"], ramp["reason"]
+    assert ramp["ramp_start_rev"] == 50 and ramp["ramp_end_rev"] == 125 and len(ramp["rms_um"]) == 150
+    return ramp
 
 
 @pytest.mark.acceptance
 def test_ramp_300_to_600_is_bounded_and_settles(ramp_run, steady_600):
-    rms, end = ramp_run
-    print("through the ramp", rms[50:end + 1].max(), "after 15-20 revolutions", rms[end + 15:end + 20].mean())
-    assert rms[50:end + 1].max() < 25.0                      # 16.4 um measured at the top of the ramp
-    assert rms[end + 15:end + 20].mean() <= 1.25 * steady_600   # 1.07x measured
+    from sim.experiments.camming import ramp_settling
+    s = ramp_settling(ramp_run, steady_600)
+    print(s)
+    assert s["through_max_rms_um"] < 25.0                    # 16.1 um measured at the top of the ramp
+    assert s["ratio_to_steady"] <= 1.25                      # 1.08x measured
 
 
 @pytest.mark.acceptance
 def test_ramp_back_within_ten_percent(ramp_run, steady_600):
     """Issue 29: back within 10 % of steady state (its 50-revolution mean) within 20 revolutions
-    after the ramp; 1.07x measured on the float32 build (docs/camming.md: a five-revolution
+    after the ramp; 1.08x measured on the float32 build (docs/camming.md: a five-revolution
     block scatters by about 6 %)."""
-    rms, end = ramp_run
-    assert rms[end + 15:end + 20].mean() <= 1.1 * steady_600
+    from sim.experiments.camming import ramp_settling
+    assert ramp_settling(ramp_run, steady_600, after=(15, 20))["ratio_to_steady"] <= 1.1
 
 
 @pytest.mark.acceptance

@@ -8,7 +8,7 @@ from generator.cli import main
 
 FIGURES = {"fig2_frf.png", "fig3_models.png", "fig4_uncertainty.png", "fig5_sensitivity_A.png",
            "fig6_sensitivity_F.png", "fig7_steps.png", "fig8_cam.png", "fig9_pure_rc.png",
-           "fig10_errors.png", "fig_snom.png"}
+           "fig10_errors.png", "fig_snom.png", "fig_camming_speed.png", "fig_camming_ramp.png"}
 
 
 def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys, monkeypatch):
@@ -29,6 +29,12 @@ def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys, monkeypat
                      r"</small>[^|]* \| 26 <small>\(4\)</small> \|", md)   # ours (long-run mean after) | paper, F at 1.0
     # the report reads result files: Figs. 9-10 come from the recorded cycles of the Table III runs
     assert {"F_x1_fb+rc+ff", "RC0_x1_rc"} <= set(np.load(out / "table3_traces.npz").files)
+    # error against master speed: the report's table quotes camming.json, whose cells are the store
+    # artefacts tests/test_camming.py asserts on (the demo's coarse grid is a subset of its own)
+    cm = json.loads((out / "camming.json").read_text())
+    assert cm["engine"] == "c-f32" and len(cm["sweep"]) == 2 * len(cm["rpms"]) and not cm["ramp"]["reason"]
+    long600 = cm["steady_600"]["long"]
+    assert f"| 600 | {long600['rms_um_mean']:.2f} ± {long600['rms_um_se']:.2f} / {long600['max_um_mean']:.1f} |" in md
     assert [r["target"] for r in json.loads((out / "firmware.json").read_text())] == ["host", "generic-f32", "cortex-m4f"]
     for target in ("host", "generic-f32"):
         assert (out / f"fw-{target}" / "hc_ctrl.c").exists()
@@ -36,11 +42,12 @@ def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys, monkeypat
     # the same results
     assert main(["demo", "--out", str(tmp_path / "again")]) == 0
     err = capsys.readouterr().err
-    for i, stage in enumerate(("measure", "design", "validate", "firmware", "table3"), 1):
-        assert re.search(rf"^\[{i}/6\] {stage}: reused from the store in ", err, re.M), (stage, err)
-    assert not re.search(r"^\[6/6\] report: reused", err, re.M)          # the report is written again
+    for i, stage in enumerate(("measure", "design", "validate", "firmware", "table3", "camming"), 1):
+        assert re.search(rf"^\[{i}/7\] {stage}: reused from the store in ", err, re.M), (stage, err)
+    assert not re.search(r"^\[7/7\] report: reused", err, re.M)          # the report is written again
     again = json.loads((tmp_path / "again" / "table3.json").read_text())
     assert again["rows"] == t3["rows"]
+    assert (tmp_path / "again" / "camming.json").read_text() == (out / "camming.json").read_text()
     assert (tmp_path / "again" / "suite.json").read_text() == (out / "suite.json").read_text()
     # each stage is its own subcommand: designing from the demo's FRF file gives the demo's suite
     # (designed again, not taken from the store)

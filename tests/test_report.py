@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-UNITS = {"Hz", "dB", "deg", "mm", "µm", "ms", "s", "m/s", "m/s²", "rad/s", "-"}
+UNITS = {"Hz", "dB", "deg", "mm", "µm", "ms", "s", "m/s", "m/s²", "rad/s", "-", "r/min", "rev"}
 VOID = {"area", "base", "br", "col", "embed", "hr", "img", "input", "link", "meta", "source", "track", "wbr"}
 
 
@@ -76,6 +76,11 @@ def small_run(tmp_path_factory, default_frf_csv, default_suite_file):
          "ram_bytes": 567, "size_of": "libhc.a"},
         {"target": "cortex-m4f", "path": str(out / "fw-cortex-m4f"), "compiled": False,
          "note": "not built: arm-none-eabi-gcc missing (make toolchain)"}]))
+    # the camming stage's file on a two-speed grid (the demo's is DEMO_RPM): F through the float32
+    # build at 550 r/min (no whole number of ticks) and 600 r/min, and the 300 -> 600 r/min ramp
+    from sim.experiments.camming import camming_doc
+    cm = camming_doc(out / "suite.json", (550, 600), (1.0,), jobs=1, show_progress=False)
+    (out / "camming.json").write_text(json.dumps(cm))
     return out
 
 
@@ -90,7 +95,7 @@ def test_every_image_the_report_references_exists_and_is_a_png(report, small_run
     md_imgs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
     p = StrictTags()
     p.feed(report["html"].read_text())
-    assert sorted(md_imgs) == sorted(p.images) and len(p.images) == len(report["figures"]) == 11
+    assert sorted(md_imgs) == sorted(p.images) and len(p.images) == len(report["figures"]) == 13
     for src in p.images:
         f = small_run / src
         assert f.is_file() and f.stat().st_size > 1000, src
@@ -105,7 +110,7 @@ def test_html_parses_with_balanced_tags_and_no_markdown_left(report):
     assert p.errors == [] and p.stack == []
     text = "".join(p.text)
     assert "*paper*" not in text and "**" not in text and "|---" not in text
-    assert html.count("<table>") == 7           # Tables I, II, IIIa-c, ablations, firmware
+    assert html.count("<table>") == 8           # Tables I, II, IIIa-c, ablations, camming, firmware
     assert " um" not in text and "µm" in text
 
 
@@ -135,6 +140,22 @@ def test_figures_carry_their_own_checks(report, small_run):
             assert ("✓" in c) == (not d["unstable"] and d["peak_wp_s"] < 1)
     assert len(by["fig4_uncertainty.png"].checks) == 6
     assert len(by["sensitivity.png"].checks) == 6
+
+
+def test_camming_figures_state_the_sweep_and_ramp_criteria_of_this_run(report, small_run):
+    """Error against master speed and through the ramp, drawn from camming.json: each carries its
+    criterion, worked out from the file's own rows (sim.experiments.camming)."""
+    from sim.experiments.camming import criterion_rows, ramp_settling, rises_as_it_slows
+    cm = json.loads((small_run / "camming.json").read_text())
+    by = {r.name: r for r in report["figures"]}
+    (line,) = by["fig_camming_speed.png"].checks
+    pairs = criterion_rows(cm["sweep"], 1.0)
+    assert [p[0] for p in pairs] == [550.0, 600.0]
+    assert line.startswith("✗" if rises_as_it_slows(pairs) else "✓") and "2 speeds" in line
+    s = ramp_settling(cm["ramp"], cm["steady_600"]["long"]["rms_um_mean"])
+    assert f"{s['ratio_to_steady']:.2f}x" in by["fig_camming_ramp.png"].checks[1]
+    md = report["md"].read_text()
+    assert "| 550* |" in md and f"{cm['steady_600']['long']['rms_um_mean']:.2f} ±" in md
 
 
 def test_table3_cells_say_unstable_long_run_and_saturation(small_run):

@@ -1,7 +1,8 @@
 """`hydracam demo`: the whole workflow a user runs on a rig, on the embedded default.
 
 measure -> design (Table I) -> validate (Table I col. 2, Table II) -> generate + compile firmware
-for every target -> Table III through the emulator -> report.md / report.html with the figures.
+for every target -> Table III through the emulator -> camming (F at other master speeds and
+through a speed ramp, issue 29) -> report.md / report.html with the figures.
 Each stage is the same code as its own subcommand; this module only sequences them, shows one
 progress line over all stages, and writes the report from this run's data.  Every stage's output
 is an artefact of the store (generator.core.store): a second `hydracam demo` reuses what is still
@@ -16,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-STAGES = ("measure", "design", "validate", "firmware", "table3", "report")
+STAGES = ("measure", "design", "validate", "firmware", "table3", "camming", "report")
 
 
 def register(sub) -> None:
@@ -182,6 +183,27 @@ def _table3(args, doc, out: Path, prog: StageProgress) -> dict:
     return res
 
 
+def _camming(args, out: Path, prog: StageProgress) -> dict | None:
+    """F through the generated C at the coarse sweep's master speeds (sim.experiments.camming.DEMO_RPM,
+    full and 1/10 scale) and through the 300 -> 600 r/min ramp: camming.json for the report.  The
+    cells are the store artefacts tests/test_camming.py asserts on (its grid holds these speeds)."""
+    from generator.core import store
+    from sim.experiments.camming import DEMO_RPM, camming_doc
+
+    engine = args.engine if args.engine in ("c-f32", "c") else "c-f32"
+    suite = json.loads((out / "suite.json").read_text())
+    if "F" not in suite["controllers"]:
+        return None
+    prog.start("camming", f"F at {len(DEMO_RPM)} master speeds {DEMO_RPM[0]}-{DEMO_RPM[-1]} r/min, x1 and x0.1, "
+                          f"and a 300 -> 600 r/min ramp ({engine} engine)")
+    with store.record() as used:
+        doc = camming_doc(out / "suite.json", DEMO_RPM, rig=args.rig, cam_path=args.cam, engine=engine,
+                          seed=args.seed, jobs=args.jobs)
+    (out / "camming.json").write_text(json.dumps(doc, indent=1))
+    prog.done(str(out / "camming.json"), used)
+    return doc
+
+
 def run(args: argparse.Namespace) -> int:
     from sim.rigparams import load_rig
 
@@ -198,6 +220,7 @@ def run(args: argparse.Namespace) -> int:
     val = _validate(args, out, prog)
     fw = _firmware(args, doc, out, prog)
     t3 = _table3(args, doc, out, prog)
+    _camming(args, out, prog)
     prog.start("report", "figures and report.md / report.html")
     paths = report.write_report(out, args, prog.times)
     prog.done(str(paths["md"]))

@@ -1,8 +1,9 @@
 """report.md and report.html of a run, from the files its stages wrote.
 
 Reads (all under the run's out dir): frf.csv, suite.json, validation.json, table3.json,
-table3_traces.npz, firmware.json.  Runs no simulation.  The Markdown is rendered to HTML by
-markdown-it-py (CommonMark with GFM tables, inline HTML allowed for <small> and <br>).
+table3_traces.npz, firmware.json, camming.json (the speed sweep and master ramp, if run).  Runs
+no simulation.  The Markdown is rendered to HTML by markdown-it-py (CommonMark with GFM tables,
+inline HTML allowed for <small> and <br>).
 """
 from __future__ import annotations
 
@@ -53,7 +54,7 @@ def load_run(out: Path) -> dict:
     return {"frf": read_csv(out / "frf.csv"), "suite": js("suite.json"),
             "validation": val["controllers"] if val else None, "table3": js("table3.json"),
             "traces": np.load(traces) if traces.exists() else None, "firmware": js("firmware.json") or [],
-            "verification": js("suite.verify.json")}
+            "verification": js("suite.verify.json"), "camming": js("camming.json")}
 
 
 def make_figures(out: Path, run: dict, cam_profile_m=None) -> list[F.FigureRecord]:
@@ -73,6 +74,9 @@ def make_figures(out: Path, run: dict, cam_profile_m=None) -> list[F.FigureRecor
         rows = run["table3"]["rows"] if run["table3"] else None
         recs += [F.fig9_pure_rc(figs, run["traces"], n_rev, rows),
                  F.fig10_errors(figs, run["traces"], n_rev=n_rev, rows=rows)]
+    if run.get("camming"):
+        from . import camfigures
+        recs += [camfigures.fig_speed_sweep(figs, run["camming"]), camfigures.fig_ramp(figs, run["camming"])]
     return recs
 
 
@@ -125,6 +129,8 @@ def report_markdown(run: dict, recs: list[F.FigureRecord], meta: dict) -> str:
         for key, _, _, what, letter in T.T3_METRICS:
             md += [f"### Table III{letter}: {what} (µm)", "", T.table3_metric_md(t3, key), ""]
         md += ["### Pure repetitive baseline and the Fig. 10 ablations (full scale)", "", T.ablations_md(t3), ""]
+    if run.get("camming"):
+        md += ["## Electronic camming at other master speeds", "", camming_md(run["camming"]), ""]
     fam = conditions_md(doc)
     if fam:
         md += ["## The design's data per operating condition", "", fam, ""]
@@ -141,6 +147,20 @@ def report_markdown(run: dict, recs: list[F.FigureRecord], meta: dict) -> str:
         if r.checks:
             md += [f"- {c}" for c in r.checks] + [""]
     return "\n".join(md) + "\n"
+
+
+def camming_md(cm: dict) -> str:
+    """The speed sweep's table and what it is (camming.json: sim.experiments.camming.camming_doc)."""
+    from .camfigures import sweep_md
+    grid = ("the tests' grid" if cm.get("full_grid") else
+            "a coarse grid of the tests' 250-900 r/min in 50 r/min steps (tests/test_camming.py asserts the fine one)")
+    return (f"{cm['controller']} with fb+rc+ff on the {cm['engine']} engine (the build that ships), seed "
+            f"{cm['seed']}, at each master speed of {grid}: after steady state, the means over "
+            f"{cm['long_cycles']} revolutions with their standard errors, and the mean of each revolution's "
+            "maximum. * a revolution of no whole number of ticks (the master-lag memory on the dense table). "
+            "A run over the rig's force or flow capacity that failed shows its five-revolution figures in "
+            "brackets. Figures: error against master speed, and through the 300 -> 600 r/min ramp.\n\n"
+            + sweep_md(cm))
 
 
 def conditions_md(doc: dict) -> str:
