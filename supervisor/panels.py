@@ -235,14 +235,23 @@ def commands_text(lines: list[str]) -> Text:
     return t
 
 
+def _speeds(row: dict) -> str:
+    """A segment's master speeds: '600' at one speed, '588-612' where it moved (r/min), 'stopped'."""
+    lo, hi = row.get("rpm_lo"), row.get("rpm_hi")
+    if lo is None or hi is None:
+        return "stopped" if "band_rpm" in row else "-"
+    return f"{lo:.0f}" if round(hi) == round(lo) else f"{lo:.0f}-{hi:.0f}"
+
+
 def segments_text(rows: list, names, limit: int = 6, stale: Text | None = None) -> Text:
-    """The segment table: per controller segment, start, duration, revolutions, Table III figures;
+    """The segment table: per segment (one controller, the master in one speed band:
+    supervisor.segments), start, duration, the master's speeds, revolutions, Table III figures;
     `stale` (stale_note): the source stopped, the table is greyed under that note."""
     import time as _time
     t = Text()
     if stale is not None:
         t.append_text(stale)
-    t.append("segments   start     duration  revs   max |e|   RMS e  cyc-cyc [um]\n", style="bold")
+    t.append("segments   start     duration  master r/min  revs   max |e|   RMS e  cyc-cyc [um]\n", style="bold")
     if not rows:
         t.append("(none yet)\n", style="dim")
         return t
@@ -252,7 +261,7 @@ def segments_text(rows: list, names, limit: int = 6, stale: Text | None = None) 
         fig = ("{:9.2f} {:7.2f} {:7.2f}".format(r["max_um"], r["rms_um"], r["c2c_um"])
                if r["max_um"] is not None else "   (no whole cycle yet)")
         start = _time.strftime("%H:%M:%S", _time.localtime(r["start_t"]))
-        t.append(f"{name:<10} {start}  {r['duration_s']:7.1f} s {r['revolutions']:5d} {fig}\n",
+        t.append(f"{name:<10} {start}  {r['duration_s']:7.1f} s {_speeds(r):>12} {r['revolutions']:5d} {fig}\n",
                  style="grey50" if stale is not None else "bold" if r is rows[-1] else "")
     return t
 

@@ -219,8 +219,13 @@ class TelemetryState:
                 self._board_from(recs[-1])
                 ra, ea = recs["ref_m"].astype(float), recs["err_m"].astype(float)
                 ctl = recs["controller"].astype(np.int64)
+                # each sample's master speed: its frame's (the segments split by speed band)
+                starts = [h[0] for h in heads]
+                spd = np.repeat([float(h[1]["master_speed_rps"]) for h in heads],
+                                np.diff([*starts, recs.size]))
             else:
                 ia, ra, ea, ctl = np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0, np.int64)
+                spd = np.zeros(0)
             good = ~np.isnan(ra)
             if gaps:
                 at = [g[0] for g in gaps]
@@ -229,10 +234,10 @@ class TelemetryState:
             else:
                 self._push(ia, ra, ea)
             if not good.all():
-                ia, ea, ctl = ia[good], ea[good], ctl[good]
+                ia, ea, ctl, spd = ia[good], ea[good], ctl[good], spd[good]
             speed = b.master_speed_rps or 0.0
             self.cycles.feed(ia, ea, speed, b.decimation)
-            self.segments.feed(ia, ea, ctl, speed, b.decimation, self.events.clock())
+            self.segments.feed(ia, ea, ctl, spd, b.decimation, self.events.clock())
             self._rate_samples += ia.size
             self.total_samples += ia.size
 

@@ -39,7 +39,8 @@ TIERS = {
     "integration": """emulator_batch emulator_realtime fault_injection_rig firmware_switch_rig firmware_fuzz
         pil rig_frf rig_margin rig_variants rpm suite report tracking_cli validate_cli campaign_run
         supervisor_app supervisor_identity supervisor_kill supervisor_live supervisor_bench bench
-        firmware_instance verify_gate calibrate firmware_stop_points realtime_operator supervisor_operator camming""",
+        firmware_instance verify_gate calibrate firmware_stop_points realtime_operator supervisor_operator camming
+        supervisor_master""",
     "acceptance": """firmware_auto_ramp firmware_auto_ramp_rigs supervisor_scale_ramp supervisor_socket
         pil_supervisor demo docs_figures verdicts_rig verify_run calibrate_roundtrip continuity float32_table3""",
 }

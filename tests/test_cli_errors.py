@@ -95,3 +95,14 @@ def test_serve_on_a_port_in_a_missing_directory_is_one_line_exit_2(suite_file, t
     assert cli.main(["emulate", "--suite", str(suite_file), "--serve", "--port", str(port)]) == 2
     line = _one_line(capsys.readouterr().err, "hydracam emulate: error:")
     assert str(port) in line and "does not exist" in line
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["emulate", "--serve", "--master", "ramp:300:1200:10"], "--master"),      # leaves the speed range
+    (["emulate", "--serve", "--master", "wobble:600"], "--master: expected"),
+    (["pil", "--free", "--master", "ripple:600:0.02:2"], "pil --free"),       # constant --rpm only
+])
+def test_master_profile_refusals_of_serve_and_free_are_one_line_exit_2(argv, needle, suite_file, capsys):
+    assert cli.main([argv[0], "--suite", str(suite_file), *argv[1:]]) == 2
+    line = _one_line(capsys.readouterr().err, f"hydracam {argv[0]}: error:")
+    assert needle in line

@@ -16,7 +16,7 @@ def add_inputs(p) -> None:
                    help="master speed, r/min, any real value in the suite's speed range (250-900 by default); "
                         "a revolution that is not a whole number of ticks runs on the C engine")
     p.add_argument("--master", default=None,
-                   help="master profile instead of a constant --rpm (track --engine c): ramp:R0:R1:SECONDS[:T0], "
+                   help="master profile instead of a constant --rpm (track --engine c, emulate, pil): ramp:R0:R1:SECONDS[:T0], "
                         "step:R0:R1:T0, ripple:R:FRACTION:HZ, csv:PATH (time_s,angle_deg or time_s,rpm)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--settle-cycles", type=int, default=None,
@@ -47,9 +47,8 @@ def master_profile(args, suite: dict):
 
     spec = getattr(args, "master", None)
     prof = parse_master(spec) if spec else constant(args.rpm)
-    batch = getattr(args, "command", "track") != "emulate" or getattr(args, "batch", False)
-    if not prof.is_constant and (getattr(args, "command", "track") not in ("track", "pil", "emulate") or not batch):
-        raise InputError("--master: `track --engine c`, `emulate --batch` and lock-step `pil` run master "
+    if not prof.is_constant and getattr(args, "command", "track") not in ("track", "pil", "emulate"):
+        raise InputError("--master: `track --engine c`, `emulate --batch/--serve` and lock-step `pil` run master "
                          "profiles; give a constant --rpm")
     t_end = max(prof.t0_s + prof.duration_s, prof.table_t_s[-1] if prof.table_t_s else 0.0, 1.0)
     lo, hi = prof.speed_bounds(t_end)

@@ -90,17 +90,19 @@ def _batch(args, suite, params, cam) -> int:
 
 def _serve(args, suite, params, cam) -> int:
     from sim.boards.realtime import RealtimeEmulator
-    from .common import board_options, scale
+    from .common import board_options, master_profile, scale
 
     names = board_options(args)
-    emu = RealtimeEmulator(suite, names, params, cam, args.rpm, scale(args.scale), args.port,
-                           args.baud, args.seed, args.controller)
+    master = master_profile(args, suite)
+    emu = RealtimeEmulator(suite, names, params, cam, master.rpm0, scale(args.scale), args.port,
+                           args.baud, args.seed, args.controller, master=master)
     done = threading.Event()
     previous = {s: signal.signal(s, lambda *_: done.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         emu.start()
         print(f"emulating {','.join(emu.controllers)} on {emu.port_path} "
-              f"({args.baud:g} baud, telemetry decimation {emu.decimation}); Ctrl-C to stop", flush=True)
+              f"({args.baud:g} baud, telemetry decimation {emu.decimation}, master {master.label()}); "
+              "Ctrl-C to stop", flush=True)
         reported, t_report = 0, -10.0
         while not done.wait(0.2):
             if not emu.running:

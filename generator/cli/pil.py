@@ -159,6 +159,9 @@ def _free(args, suite, params, cam) -> int:
     from sim.boards.pil import FreeRunningBoard
     from .common import board_options, scale as _scale
 
+    if getattr(args, "master", None):
+        raise InputError("--master: `pil --free` runs a constant --rpm (lock-step `pil` and `emulate --serve` "
+                         "take master profiles)")
     names = board_options(args)
     board = FreeRunningBoard(suite, names, params, cam, args.rpm, _scale(args.scale), args.seed,
                              args.port, args.controller, realtime=args.realtime)

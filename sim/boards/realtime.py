@@ -15,6 +15,13 @@ Programmatic use (tests, the supervisor)::
 
     RealtimeEmulator(suite, port="socket://127.0.0.1:0")   # TCP; port_path says the port chosen;
                                        # open it with serial.serial_for_url(emu.port_path)
+    RealtimeEmulator(suite, master=parse_master("step:500:600:5"))  # any master motion
+
+Master: a constant rpm whose revolution is a whole number of ticks runs the per-speed table with
+the emulator's constant master step, as the paper's runs; any other motion
+(generator.core.master.MasterProfile: a speed of no whole number of ticks, a ramp, step, ripple
+or CSV) runs the dense table (sim.boards.emulator.master_model) and hands the firmware the
+master encoder's reading tick by tick (MasterProfile.counts), as sim.boards.emulator.MasterRun does.
 
 What the client sees is the board: telemetry, ACK and PONG frames from hc_tx_pop(), and every
 byte it writes goes to hc_rx_bytes() (commands are applied at the next tick).  Controllers are
@@ -288,11 +295,18 @@ class RealtimeEmulator:
     def __init__(self, suite: dict, controllers=None, rig_params=None, cam_profile_m=None,
                  rpm: float = 600.0, scale: float = 1.0, port: str | None = "pty",
                  baud: float = DEFAULT_BAUD, seed: int = 0, controller: str | None = None,
-                 chunk_s: float = 0.005, late_tolerance_s: float = 0.010):
+                 chunk_s: float = 0.005, late_tolerance_s: float = 0.010, master=None):
+        from generator.core.master import constant, ticks_per_rev
         from sim.rigparams import load_rig
         self.suite = suite
         self.rig_params = rig_params or load_rig()
         self.cam_profile_m, self.rpm, self.scale = cam_profile_m, float(rpm), float(scale)
+        self.master = master if master is not None else constant(self.rpm)
+        self.rpm = float(self.master.rpm0)
+        n = ticks_per_rev(self.rpm)
+        # None: the constant master step of the emulator; else the profile, fed tick by tick
+        self._profile = None if self.master.is_constant and abs(n - round(n)) < 1e-9 else self.master
+        self._cpr = 0
         from sim.boards.emulator import controller_names
         self.controllers = controller_names(suite, controllers)     # the order generate uses
         if controller is not None and controller not in self.controllers:
@@ -317,8 +331,13 @@ class RealtimeEmulator:
     def _build(self):
         from sim.boards import emulator as em
         from generator.codegen.render import DEFAULT_CONFIG
-        table = em._cam_table(self.cam_profile_m, self.rpm)
-        model = em.firmware_model(self.suite, table, self.controllers)
+        if self._profile is None:
+            table = em._cam_table(self.cam_profile_m, self.rpm)
+            model = em.firmware_model(self.suite, table, self.controllers)
+        else:
+            model, _, table = em.master_model(self.suite, self.cam_profile_m, self._profile, self.rig_params,
+                                              self.scale, self.controllers)
+        self._cpr = em.MASTER_COUNTS_PER_TICK * table.size
         cfg = em.realtime_config(self.rig_params.values["encoder_resolution"], table.size, self.scale)
         if "init_decimation" in DEFAULT_CONFIG:
             cfg["init_decimation"] = self.decimation
@@ -330,7 +349,7 @@ class RealtimeEmulator:
             # before the first tick: a plain select.  seq 0xFF, so that a client's first command
             # (which the board would de-duplicate against the last one) is unlikely to collide
             emu.command(pr.encode_set_controller(0xFF, self.controllers.index(self.initial_controller)))
-            emu.run(1)                                       # applied (and ACKed) by the first tick
+            self._advance(emu, 1)                            # applied (and ACKed) by the first tick
             emu.read_tx(flush=True)                          # its ACK is not the client's
         return emu
 
@@ -384,6 +403,22 @@ class RealtimeEmulator:
         return out
 
     # --- the tick thread ------------------------------------------------------------------------
+    def _advance(self, emu, n: int) -> None:
+        """n ticks with nothing recorded: the emulator's own constant master step, or the
+        profile's master reading tick by tick (hc_emu_track_master, which never stops a real-time
+        board for divergence; a tick where the rig hit a stop or went non-finite ends a call
+        early, and the next call goes on from there)."""
+        if self._profile is None:
+            emu.run(n)
+            return
+        import numpy as np
+        k0 = emu.ticks
+        counts = np.ascontiguousarray(self._profile.counts(k0, n, self._cpr))
+        done = 0
+        while done < n:
+            rec = emu.track(np.zeros(n - done), divergence_m=math.inf, master=counts[done:])
+            done += max(1, rec["ticks"])
+
     def _run(self) -> None:
         try:
             self._loop()
@@ -415,7 +450,7 @@ class RealtimeEmulator:
                 if rx:
                     emu.command(rx)
                 n_run = min(todo, max_catchup)
-                emu.run(n_run)
+                self._advance(emu, n_run)
                 done += n_run
                 if n_run < todo:                         # hopelessly behind: skip ahead, say so
                     t0 += (todo - n_run) * dt

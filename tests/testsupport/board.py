@@ -100,11 +100,12 @@ class _Board:
         self.cut, self.stop = cut, stop
 
 
-def start_board(suite_path=None, controllers=("A", "C", "F")) -> _Board:
+def start_board(suite_path=None, controllers=("A", "C", "F"), extra=()) -> _Board:
     """`hydracam emulate --serve` in a subprocess (its CPU is not the supervisor's), on a symlink.
 
     suite_path: a designed suite (the default rig's, so its controllers track the default rig);
-    without it, the hand-made test suite of fw_fixtures."""
+    without it, the hand-made test suite of fw_fixtures.  extra: further options of
+    `emulate --serve` (`--master step:500:600:3`, say)."""
     try:
         import sim.boards.realtime  # noqa: F401
     except ModuleNotFoundError:
@@ -132,7 +133,7 @@ def start_board(suite_path=None, controllers=("A", "C", "F")) -> _Board:
             os.unlink(link)
         p = subprocess.Popen([sys.executable, "-m", "generator.cli", "emulate", "--serve",
                               "--suite", str(tmp / "suite.json"), "--port", link,
-                              "--controllers", ",".join(controllers)],
+                              "--controllers", ",".join(controllers), *extra],
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         line = p.stdout.readline()                    # "emulating A,C,F on ...": it is up
         if not line.startswith("emulating"):
