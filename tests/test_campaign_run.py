@@ -218,3 +218,32 @@ def test_unstable_and_faulted_rigs_are_results(default_suite):
     assert row["status"] == "fault: TRACKING" and row["rms_um"] is None
     row = run_case_task({**base, "supervision": "reference"}, {**case, "controller": "G"})
     assert row["status"] == "error: InputError" and "'G'" in row["reason"]
+
+
+def test_a_master_profile_runs_in_every_case(default_suite_file, tmp_path):
+    """`master = "ripple:600:0.02:2"` in the campaign file: each case is the rig and noise drawn
+    for it, run with that master (sim.boards.emulator.run_master_case_c), the numbers of the same
+    run made directly; the results' manifest names the profile."""
+    import json
+
+    from generator.core.master import parse_master
+    from generator.core.suitefile import load_suite
+    from sim.boards.emulator import run_master_case_c
+    from sim.campaign.draw import all_cases
+    from sim.campaign.spec import load_campaign
+    from sim.experiments.tracking import TrackingCase
+    from sim.rigparams import load_rig
+
+    path = tmp_path / "ripple.toml"
+    path.write_text(CAMPAIGN.format(suite=default_suite_file).replace('controllers = ["F", "A"]', 'controllers = ["F"]')
+                    .replace("samples = 12", "samples = 2").replace("settle_cycles = 60", 'settle_cycles = 10\nmaster = "ripple:600:0.02:2"'))
+    out = tmp_path / "out"
+    assert main(["campaign", str(path), "--workers", "1", "--out", str(out), "--no-progress"]) == 0
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    assert [r["case"] for r in rows] == [0, 1] and all(r["status"] == "ok" for r in rows), rows
+    assert json.loads((out / "campaign.json").read_text())["master"] == "ripple:600:0.02:2"
+    k = all_cases(load_campaign(path))[1]
+    res = run_master_case_c(load_suite(default_suite_file), TrackingCase("F", 1.0, ("fb", "rc", "ff"), k.noise_seed, 600.0, 10),
+                            parse_master("ripple:600:0.02:2"), load_rig().with_values(**dict(k.values)))
+    assert rows[1]["rms_um"] == res["metrics"]["rms_um"] and rows[1]["max_um"] == res["metrics"]["max_um"]
+    assert rows[1]["rms_um"] > 8.0          # the ripple's error (13-16 um at 1-2 Hz), not the steady 3.8 um

@@ -74,6 +74,10 @@ TOP = [
     ("unknown key", HEAD.format(samples=5, seed=1) + "sample = 3\n", "sample: unknown key"),
     ("wrong schema", HEAD.format(samples=5, seed=1).replace("campaign/1", "campaign/9"), "schema must be"),
     ("not TOML", "samples = = 3", "not valid TOML"),
+    ("rpm and master", HEAD.format(samples=5, seed=1) + 'rpm = 600\nmaster = "ripple:600:0.02:2"\n',
+     "master: give rpm (a constant) or master (a profile), not both"),
+    ("bad master", HEAD.format(samples=5, seed=1) + 'master = "wobble:600"\n', "master: --master: expected"),
+    ("master not a string", HEAD.format(samples=5, seed=1) + "master = 600\n", "master: expected a profile string"),
 ]
 
 
@@ -137,3 +141,26 @@ def test_shipped_example_is_the_200_case_study():
                                          "actuator_f_coulomb", "actuator_f_static", "actuator_b_viscous"}
     for d in c.dists:
         assert d.dist == "uniform" and d.low == pytest.approx(0.9 * d.nominal) and d.high == pytest.approx(1.1 * d.nominal)
+
+
+def test_master_profile_is_every_cases_and_part_of_the_identity(tmp_path):
+    """`master = "..."` (the syntax of track --master): every case runs with it; the campaign's
+    identity carries it, and a constant-speed campaign's identity is what it was without the key."""
+    plain = load_campaign(write(tmp_path, HEAD.format(samples=3, seed=2) + VARY, "a.toml"))
+    rip = load_campaign(write(tmp_path, HEAD.format(samples=3, seed=2) + 'master = "ripple:600:0.02:2"\n' + VARY, "b.toml"))
+    (tmp_path / "m.csv").write_text("time_s,rpm\n0,500\n2,600\n")
+    csv = load_campaign(write(tmp_path, HEAD.format(samples=3, seed=2) + 'master = "csv:m.csv"\n' + VARY, "c.toml"))
+    assert plain.master is None and rip.master == "ripple:600:0.02:2" and rip.rpm == 600.0
+    assert csv.master == f"csv:{tmp_path / 'm.csv'}"                      # relative to the campaign file
+    assert all_cases(rip) == all_cases(plain)                # same rigs, noise and case numbers
+    ids = {c.identity("h", "r", "c") for c in (plain, rip, csv)}
+    assert len(ids) == 3
+    # the identity of a constant-speed campaign: the same key set as before the master key existed
+    import hashlib
+    import json
+    from sim.campaign.spec import SCHEMA, VERDICTS
+    doc = {"schema": SCHEMA, "suite": "h", "rig": "r", "cam": "c", "controllers": plain.controllers,
+           "scales": plain.scales, "plugins": plain.plugins, "seed": plain.seed, "rpm": plain.rpm,
+           "settle_cycles": plain.settle_cycles, "supervision": plain.supervision,
+           "dists": [d.to_json() for d in plain.dists], "verdicts": VERDICTS}
+    assert plain.identity("h", "r", "c") == hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]

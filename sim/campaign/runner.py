@@ -56,8 +56,14 @@ def run_case_task(payload: dict, case: dict) -> dict:
                 row["status"], row["reason"] = "no band", why
                 return row
             suite = band["suite"]
-        res = run_case_c(suite, tc, rig, payload["cam"], supervision=payload["supervision"],
-                         target=payload.get("target", "host"))
+        if payload.get("master"):           # a master profile (spec `master`): every case runs with it
+            from generator.core.master import parse_master
+            from sim.boards.emulator import run_master_case_c
+            res = run_master_case_c(suite, tc, parse_master(payload["master"]), rig, payload["cam"],
+                                    supervision=payload["supervision"], target=payload.get("target", "host"))
+        else:
+            res = run_case_c(suite, tc, rig, payload["cam"], supervision=payload["supervision"],
+                             target=payload.get("target", "host"))
     except Exception as exc:                 # a row, not a lost case (the message is one line)
         row["status"] = f"error: {type(exc).__name__}"
         row["reason"] = " ".join(str(exc).split())[:500]
@@ -124,7 +130,12 @@ def prepare(c: Campaign, target: str = "host") -> Inputs:
             raise InputError(f"{c.path}: controllers: {name!r} is not in the suite {c.suite} "
                              f"(it has {', '.join(offered)}){extra}")
     rig = load_rig(c.rig)
-    cam = load_cam_csv(c.cam, points_per_rev(c.rpm)) if c.cam else None
+    profile = _master(c, suite)
+    if profile is not None and not _whole_ticks(profile):
+        from sim.boards.emulator import DENSE_TABLE_N
+        cam = load_cam_csv(c.cam, DENSE_TABLE_N) if c.cam else None
+    else:
+        cam = load_cam_csv(c.cam, points_per_rev(c.rpm)) if c.cam else None
     cam_digest = (hashlib.sha256(np.ascontiguousarray(cam, float).tobytes()).hexdigest()[:16]
                   if cam is not None else "synthesised")
     # the build the cases run: "host" double, or "generic-f32" (the float32 build that ships)
@@ -132,7 +143,7 @@ def prepare(c: Campaign, target: str = "host") -> Inputs:
                           cam_digest if target == "host" else f"{cam_digest}+{target}")
     payload = {"suite": suite, "rig_path": str(rig.path), "rig_name": rig.name, "rig_values": dict(rig.values),
                "cam": cam, "plugins": list(c.plugins), "rpm": c.rpm, "settle_cycles": c.settle_cycles,
-               "supervision": c.supervision, "target": target}
+               "supervision": c.supervision, "target": target, "master": c.master}
     if band_list:
         from sim.conditions import condition_model
         payload["bands"] = [{**b, "suite": band_suite(suite, b)} for b in band_list]
@@ -145,18 +156,46 @@ def prepare(c: Campaign, target: str = "host") -> Inputs:
                 "settle_cycles": c.settle_cycles, "supervision": c.supervision,
                 "parameters": [d.name for d in c.dists], "dists": [d.to_json() for d in c.dists],
                 "rig_values": dict(rig.values)}
+    if c.master is not None:
+        manifest["master"] = c.master
     return Inputs(suite, rig, cam, payload, identity, manifest)
+
+
+def _master(c: Campaign, suite: dict):
+    """The campaign's master profile (None: a constant rpm), refused in one line when it leaves
+    the suite's speed range (generator.codegen.fwmodel.speed_range)."""
+    if c.master is None:
+        return None
+    from generator.codegen.fwmodel import speed_range
+    from generator.core.master import check_speed, parse_master
+    prof = parse_master(c.master)
+    t_end = max(prof.t0_s + prof.duration_s, prof.table_t_s[-1] if prof.table_t_s else 0.0, 1.0)
+    try:
+        check_speed(*prof.speed_bounds(t_end), speed_range(suite), "master")
+    except InputError as exc:
+        raise InputError(f"{c.path}: {exc}") from None
+    return prof
+
+
+def _whole_ticks(prof) -> bool:
+    from generator.core.master import ticks_per_rev
+    n = ticks_per_rev(prof.rpm0)
+    return prof.is_constant and abs(n - round(n)) < 1e-9
 
 
 def prebuild(inp: Inputs, c: Campaign) -> None:
     """Compile the firmware + rig library of each scale once, before the workers start (on one
     machine they share the artefact store's emu entries; workers elsewhere build their own on first
     use)."""
-    from sim.boards.emulator import case_library
+    from sim.boards.emulator import case_library, master_library
     target = inp.payload.get("target", "host")
+    profile = _master(c, inp.suite)
     for suite in [b["suite"] for b in inp.payload.get("bands", [])] or [inp.suite]:
         for scale in c.scales:
-            case_library(suite, inp.cam, c.rpm, inp.rig, scale, supervision=c.supervision, target=target)
+            if profile is not None and not _whole_ticks(profile):
+                master_library(suite, inp.cam, profile, inp.rig, scale, supervision=c.supervision, target=target)
+            else:
+                case_library(suite, inp.cam, c.rpm, inp.rig, scale, supervision=c.supervision, target=target)
 
 
 def _case_dict(k: Case) -> dict:

@@ -10,6 +10,11 @@
     p_supply = { dist = "uniform", kind = "relative", low = 0.9, high = 1.1 }
     beta = { dist = "normal", kind = "absolute", mean = 0.8e9, std = 0.05e9, low = 0.7e9, high = 0.9e9 }
 
+The master: `rpm = 600` (a constant, the default) or `master = "ripple:600:0.02:2"`, a profile in
+the syntax of `hydracam track --master` (generator.core.master.parse_master: a constant r/min,
+ramp:R0:R1:SECONDS[:T0], step:R0:R1:T0, ripple:R:FRACTION:HZ, csv:PATH relative to the campaign
+file): every case runs with it (sim.boards.emulator.run_master_case_c), within the suite's range.
+
 Every varied parameter is a rig-file entry ([section] key of sim.rigparams.PARAMETERS) in the rig
 file's unit.  kind "relative": low, high (and mean, std for a normal) are factors of the rig
 file's value (0.9 = -10 %); kind "absolute": values in the rig file's unit.  A normal is truncated
@@ -40,7 +45,7 @@ NOT_VARIED = {("integrator", "dt"): "the solver's time step, not a rig tolerance
               ("integrator", "scheme"): "the solver's scheme, not a rig tolerance",
               ("encoder", "resolution"): "a build constant of the firmware (the count size), not a tolerance"}
 TOP_KEYS = ("schema", "name", "description", "suite", "rig", "cam", "controllers", "scales", "plugins",
-            "samples", "seed", "rpm", "settle_cycles", "supervision", "vary")
+            "samples", "seed", "rpm", "master", "settle_cycles", "supervision", "vary")
 RANGES = {(s, k): (unit, lo, hi) for s, k, unit, lo, hi in PARAMETERS}
 
 
@@ -80,6 +85,7 @@ class Campaign:
     settle_cycles: int | None        # None: until steady state (sim/steady.py)
     supervision: str                 # reference (as emulate --batch) | board (the board's fault stops)
     dists: tuple[Dist, ...] = field(default_factory=tuple)
+    master: str | None = None        # the master profile of every case (parse_master); None: constant rpm
 
     @property
     def n_cases(self) -> int:
@@ -95,6 +101,8 @@ class Campaign:
                "seed": self.seed, "rpm": self.rpm,
                "settle_cycles": self.settle_cycles, "supervision": self.supervision,
                "dists": [d.to_json() for d in self.dists], "verdicts": VERDICTS}
+        if self.master is not None:           # (absent otherwise: the identities of constant-speed campaigns stay)
+            doc["master"] = self.master
         return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -228,11 +236,27 @@ def load_campaign(path: str | Path) -> Campaign:
     if "seed" not in doc:
         raise InputError(f"{path}: seed: missing (every draw is seeded; any whole number >= 0)")
     seed = _int(f"{path}: seed", doc["seed"], 0)
-    rpm = _num(f"{path}: rpm", doc.get("rpm", 600.0))
-    try:
-        points_per_rev(rpm)
-    except InputError as exc:
-        raise InputError(f"{path}: rpm: {exc}") from None
+    master = None
+    if "master" in doc:
+        from generator.core.master import parse_master
+        if "rpm" in doc:
+            raise InputError(f"{path}: master: give rpm (a constant) or master (a profile), not both")
+        spec = doc["master"]
+        if not isinstance(spec, str) or not spec.strip():
+            raise InputError(f"{path}: master: expected a profile string like \"ripple:600:0.02:2\", found {spec!r}")
+        if spec.strip().lower().startswith("csv:"):
+            spec = "csv:" + str(_path(base, f"{path}: master", spec.strip()[4:]))
+        try:
+            prof = parse_master(spec)
+        except InputError as exc:
+            raise InputError(f"{path}: master: {exc}") from None
+        master, rpm = spec, float(prof.rpm0)
+    else:
+        rpm = _num(f"{path}: rpm", doc.get("rpm", 600.0))
+        try:
+            points_per_rev(rpm)
+        except InputError as exc:
+            raise InputError(f"{path}: rpm: {exc}") from None
     settle = doc.get("settle_cycles")
     settle = None if settle is None else _int(f"{path}: settle_cycles", settle, 1)
     supervision = doc.get("supervision", "reference")
@@ -260,4 +284,4 @@ def load_campaign(path: str | Path) -> Campaign:
                          f"({fs_lo:g} N < {fc_hi:g} N); the rig needs f_static >= f_coulomb")
     return Campaign(path, str(doc.get("name", path.stem)), suite, rig, cam, tuple(ctrls),
                     tuple(float(s) for s in scales), tuple(p for p in PLUGIN_NAMES if p in plugins), samples, seed, rpm, settle,
-                    supervision, tuple(dists))
+                    supervision, tuple(dists), master)

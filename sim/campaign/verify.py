@@ -180,6 +180,9 @@ def verify_suite(suite_path, spec_path=None, out_dir=None, samples: int | None =
         if samples < 1:
             raise InputError(f"--samples: at least 1, got {samples}")
         c = replace(c, samples=int(samples))
+    if c.master is not None:
+        raise InputError(f"{spec_path}: master: a tolerance spec runs the paper's constant rpm (its corner rigs "
+                         "and Table III figures are at one speed); run a master profile with `hydracam campaign`")
     if PAPER_CONTROLLER not in c.controllers:
         raise InputError(f"{spec_path}: controllers: a tolerance spec must run {PAPER_CONTROLLER} "
                          f"(the paper's figures are F's), found {list(c.controllers)}")
