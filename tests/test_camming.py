@@ -192,9 +192,10 @@ def _sweep_rows(suite_path, scale, rig=None):
 
 @pytest.mark.acceptance
 @pytest.mark.parametrize("scale", (pytest.param(1.0, marks=pytest.mark.xfail(
-    strict=True, reason="400 r/min 3.24 um vs 450 r/min 2.74 um (limit 3.19): the pump's 225 Hz ripple is "
-                        "harmonic 30 of 450 r/min, which the memory learns, and falls between harmonics at "
-                        "400 (33.75), where it stays (docs/camming.md)")), 0.1))
+    strict=True, reason="400 r/min 3.24 um vs 450 r/min 2.74 um (limit 3.19): the pump's 225 Hz supply ripple "
+                        "times the cam's flow puts sidebands at 225 - h f0 (h = 2-5, 185-212 Hz), master "
+                        "harmonics at 450 r/min (225 Hz = 30 f0), which the memory learns, and not at 400 "
+                        "(33.75 f0), where they stay (docs/camming.md)")), 0.1))
 def test_speed_sweep_error_does_not_rise_as_the_master_slows(pipeline_suite, scale):
     """F at 250-900 r/min in 50 r/min steps (8 of the 14 are no whole number of ticks a
     revolution), float32 build, the demo's suite: every speed runs, and within the rig's capacity
