@@ -47,9 +47,10 @@ TIERS = {
 }
 MODULE_TIER = {f"test_{m}": tier for tier, mods in TIERS.items() for m in mods.split()}
 # longest first (wall per module in a fresh clone on 2 workers, docs/store-and-tests.md): the round
-# trips first, as they need no design for most of their time (nobody waits for the suite's lock)
-LONG_FIRST = """calibrate_roundtrip firmware_auto_ramp suite continuity float32_table3 docs_figures demo pil fitting
-    emulator_batch cam_checks report""".split()
+# trips first, as they need no design for most of their time (nobody waits for the suite's lock), then
+# the real-time operator run, which paces itself to the wall clock while the other two workers use the cores
+LONG_FIRST = """calibrate_roundtrip realtime_operator firmware_auto_ramp firmware_auto_ramp_rigs suite continuity
+    float32_table3 docs_figures demo pil fitting camming emulator_batch cam_checks report""".split()
 DESIGN_FIXTURES = {"default_frf", "default_frf_csv", "default_suite", "default_suite_file", "pipeline_suite"}
 
 
