@@ -86,7 +86,8 @@ def test_switch_transients_stay_within_the_incoming_steady_error(lib, suite):
 
 @pytest.mark.xfail(strict=False, reason=(
     "measured 2026-12-18 with the 3-revolution periodic offset (switch_record_revs 3, warm-up 800): keep 48 um, "
-    "reset 46 um on this one rig seed (before it, 49 both); on the emulate --serve board over rig seeds 0-5 "
+    "reset 46 um on this one rig seed (before it, 49 both; after merging robust4's suite 49 and 49 rounded, keep "
+    "still above); on the emulate --serve board over rig seeds 0-5 "
     "(F->A at 1.0 and 0.8, F->C at 1.0, E->B at 0.8: 24 switches) keep stays nearer the incoming's own run in the first "
     "revolution (4.6 against 7.8 um mean |switch - kept|), so the default stays keep (docs/operator.md "
     "section 8); issue 30"))
