@@ -36,18 +36,21 @@ TIERS = {
         verdicts zpetc bands firmware_build firmware_host firmware_select firmware_switch firmware_scale_ff
         firmware_scale_rate firmware_perf firmware_safety cli_errors bad_inputs cam_checks conditions
         docs_render rig_integrator rc_sections""",
-    "integration": """emulator_batch emulator_realtime fault_injection_rig firmware_switch_rig firmware_fuzz
+    "integration": """emulator_batch emulator_realtime fault_injection_rig firmware_switch_rig firmware_switch_phases firmware_fuzz
         pil rig_frf rig_margin rig_variants rpm suite report tracking_cli validate_cli campaign_run
         supervisor_app supervisor_identity supervisor_kill supervisor_live supervisor_bench bench
-        firmware_instance verify_gate calibrate rig_study firmware_stop_points realtime_operator supervisor_operator camming""",
+        firmware_instance verify_gate calibrate rig_study firmware_stop_points supervisor_operator camming
+        supervisor_master""",
     "acceptance": """firmware_auto_ramp firmware_auto_ramp_rigs supervisor_scale_ramp supervisor_socket
-        pil_supervisor demo docs_figures verdicts_rig verify_run calibrate_roundtrip continuity float32_table3""",
+        pil_supervisor demo docs_figures verdicts_rig verify_run calibrate_roundtrip continuity float32_table3
+        realtime_operator""",
 }
 MODULE_TIER = {f"test_{m}": tier for tier, mods in TIERS.items() for m in mods.split()}
 # longest first (wall per module in a fresh clone on 2 workers, docs/store-and-tests.md): the round
-# trips first, as they need no design for most of their time (nobody waits for the suite's lock)
-LONG_FIRST = """calibrate_roundtrip firmware_auto_ramp suite continuity float32_table3 docs_figures demo pil fitting
-    emulator_batch cam_checks report""".split()
+# trips first, as they need no design for most of their time (nobody waits for the suite's lock), then
+# the real-time operator run, which paces itself to the wall clock while the other two workers use the cores
+LONG_FIRST = """calibrate_roundtrip realtime_operator firmware_auto_ramp firmware_auto_ramp_rigs suite continuity
+    float32_table3 docs_figures demo pil fitting camming emulator_batch cam_checks report""".split()
 DESIGN_FIXTURES = {"default_frf", "default_frf_csv", "default_suite", "default_suite_file", "pipeline_suite"}
 
 

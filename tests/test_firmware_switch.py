@@ -23,13 +23,16 @@ T0 = 30 * N + PH            # F -> A
 T1 = T0 + 15 * N            # A -> F (after the first transfer has faded)
 T_END = T1 + 3 * N
 W = fw.DEFAULT_CONFIG["switch_warmup_ticks"]     # the switch completes W ticks after the command
+# the transfer itself, handed over where the warm-up ends (the worst place: PH); the firmware's
+# default hands over only at the start of the cam's quiet window (test_switch_waits_for_the_window)
+AT_ONCE = (("switch_window", 0),)
 
 
 def _names():
     return [c["name"] for c in fx.make_model()["controllers"]]
 
 
-def _run(events, keep=True, n=T_END, warmup=W, config=()):
+def _run(events, keep=True, n=T_END, warmup=W, config=AT_ONCE):
     h = fw.HostFirmware(fx.host_library(config=config))
     h.set_rc_transfer(keep)
     h.set_switch_warmup(warmup)
@@ -67,6 +70,22 @@ def test_switch_command_is_continuous(runs):
         assert np.max(np.abs(np.diff(win))) <= 1.05 * np.max(np.abs(np.diff(own)))
         # second difference: the incoming dynamics bend the command, but no more than tracking does
         assert np.max(np.abs(np.diff(win, 2))) <= 1.5 * np.max(np.abs(np.diff(own, 2)))
+
+
+def test_switch_waits_for_the_window():
+    """Default build: the request of the runs above (warm-up ending at the lobe's steepest point)
+    hands over at the first index of the cam's window (render.handover_window), the command there
+    exactly what the outgoing controller would have sent."""
+    iA = _names().index("A")
+    ev = {T0 - W: pr.encode_set_controller(2, iA)}
+    n = T0 + 2 * N
+    r, stay = _run(ev, n=n, config=()), _run({}, n=n, config=())
+    ok = fw.handover_flags(fx.make_model())
+    first = next(i for i in range(PH, PH + N) if ok[i % N])
+    sw0 = int(np.flatnonzero(np.diff(r["controller"]))[0]) + 1
+    assert sw0 == T0 - PH + first
+    assert np.all(r["controller"][T0:sw0] == r["controller"][T0 - 1])       # still the outgoing, warmed up
+    assert abs(r["v"][sw0] - stay["v"][sw0]) < 1e-12
 
 
 def test_replayed_command_carries_the_learned_correction(runs):
@@ -114,3 +133,25 @@ def test_plugins_toggle_bumpless():
     u_rc = r["u_rc"][t_off - 5:t_off + 300]
     assert np.all(r["u_rc"][t_off + fw.DEFAULT_CONFIG["fade_ticks"] + 1:] == 0.0)
     assert np.max(np.abs(np.diff(u_rc))) <= 1.5 * np.max(np.abs(np.diff(r["u_rc"][t_off - 2 * N:t_off]))) + 1e-9
+
+
+def test_each_cam_table_has_its_own_handover_window(tmp_path):
+    """select_cam's tables (issue 30): each has its own hc_handover_ok row, from its own cam; on
+    table 1 (the cam rolled by 50 indices) a switch requested like the one above hands over at the
+    first index of table 1's window, not of table 0's."""
+    from generator.codegen.fwmodel import build_firmware_model
+    from generator.codegen.toolchain import stored_host_library
+    cam = fx.cam_table()
+    suite = fx.make_suite()
+    model = build_firmware_model(suite, _names(), cam, suite_hash=suite["content_hash"],
+                                 cam_alt_m=[np.roll(cam, 50)])
+    ok0, ok1 = fw.handover_flags(model), fw.handover_flags(model, None, 1)
+    assert ok1 == [int(x) for x in np.roll(ok0, 50)] and ok1 != ok0
+    h = fw.HostFirmware(stored_host_library(model, "host", {}))
+    h.command(pr.encode_set_controller(1, _names().index("F")))
+    iA = _names().index("A")
+    ev = {10 * N: pr.encode_select_cam(4, 1, 0.0), T0 - W: pr.encode_set_controller(2, iA)}
+    r = fx.c_closed_loop(h, T0 + 2 * N, ev)
+    sw0 = int(np.flatnonzero(np.diff(r["controller"]))[0]) + 1
+    first = next(i for i in range(PH, PH + N) if ok1[i % N])
+    assert sw0 == T0 - PH + first and not ok0[sw0 % N]
