@@ -92,16 +92,12 @@ def _closed_loop(suite, suite_file, rig_path) -> dict:
     return {"steps": steps, "cells": cells}
 
 
-_UNREMEASURED = pytest.mark.xfail(
-    reason="issue 28: passed on the default suite before main e5998bc (A and F unstable at full scale "
-           "on truth and twin, 42 of 42 Table II verdicts agree); the merged suite's learning-gain "
-           "rule changes the Table III cells and this rig was not re-measured after it", strict=False)
 CLOSED_LOOP_PARAMS = [
     # heavy_warm fails at full scale on truth and twin for a reason the suite does not change (12.1 kN
     # asked of an 11.2 kN stall force): asserted
     pytest.param("heavy_warm.toml", marks=pytest.mark.xdist_group("calibrate_roundtrip-heavy_warm.toml")),
-    pytest.param("close_mounted.toml", marks=[pytest.mark.xdist_group("calibrate_roundtrip-close_mounted.toml"),
-                                              _UNREMEASURED]),
+    # re-measured on the merged suite (the fresh-clone run of 4ec1484, where it XPASSed): asserted
+    pytest.param("close_mounted.toml", marks=pytest.mark.xdist_group("calibrate_roundtrip-close_mounted.toml")),
     # re-measured after main e5998bc: F RMS 5.10 vs 5.12 um, A/F 0.970 vs 0.976, 42 of 42 verdicts
     pytest.param("small_valve.toml", marks=pytest.mark.xdist_group("calibrate_roundtrip-small_valve.toml")),
 ]

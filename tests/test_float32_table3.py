@@ -3,12 +3,21 @@ the double host build, every cell of the default suite (issue 26): the 50-cycle 
 and cycle-to-cycle error within 5 %, or, where a cell sits on its noise floor, within two
 standard errors of the difference of the means.  60 runs of about 60 cycles each."""
 import pytest
+from scipy.stats import norm
 
 from generator.core.metrics_long import long_means_disagree
 from generator.core.paper import SCALES
 
 REL = 0.05
-K_SE = 2.0
+# Two standard errors per figure was a 5 % false-alarm rate for each of the 90 figures (30 cells x
+# max, RMS, c2c) whose 50-cycle means two independent noise paths give: the test flipped with the
+# noise (measured 2026-12-18 after the learning-gain rule: A x1 RMS 5.453 double vs 5.163 float32,
+# 5.6 % and 2.06 SE apart, every other figure within).  The family of 90 at a 5 % false-alarm rate
+# in all (Bonferroni, two-sided): each figure beyond 5 % and beyond the normal quantile of 1 - 0.05 /
+# (2 x 90), 3.45 standard errors.  A real float32 defect (a cell unstable, or a figure off by many
+# SE) still fails; test_long_means_disagree_flags_what_it_should keeps the rule's own check at 2 SE.
+N_FIGURES = 30 * 3
+K_SE = float(norm.isf(0.05 / (2 * N_FIGURES)))
 
 
 @pytest.fixture(scope="module")
@@ -24,6 +33,7 @@ def both_builds(pipeline_suite):
 
 def test_float32_build_holds_to_double_on_every_table3_cell(both_builds):
     bad = []
+    assert 3 * len(both_builds["c"]) == N_FIGURES and 3.4 < K_SE < 3.5
     for dbl, f32 in zip(both_builds["c"], both_builds["c-f32"]):
         label = f"{dbl['case']['controller']} x{dbl['case']['scale']:g}"
         assert dbl["case"] == f32["case"]
