@@ -13,7 +13,6 @@ and their standard errors.  Seeded by the case (seed 0 by default), whatever the
 from __future__ import annotations
 
 import os
-import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
@@ -121,16 +120,12 @@ def speed_sweep(suite_path, rpms=SWEEP_RPM, scales=SCALES, controller: str = "F"
 
     from generator.core import store
     from generator.core.suitefile import load_suite
+    from sim.experiments.table3 import stored_cells
     engine = _engine(engine)
     suite, params = load_suite(suite_path), _rig(rig)
     cases = [sweep_case(controller, s, r, seed, long_cycles) for s in scales for r in rpms]
     keys = [cell_key(suite, c, params, cam_path, engine) for c in cases]
-    entries = {i: store.lookup("camming", k) for i, k in enumerate(keys)} if store.reuse_enabled() else {}
-    entries = {i: e for i, e in entries.items() if e is not None}
-    todo = [i for i in range(len(cases)) if i not in entries]
-    if show_progress and entries and not store.quiet():
-        print(f"camming: reused {len(entries)} of {len(cases)} sweep cells ({store.kind_dir('camming')})",
-              file=sys.stderr, flush=True)
+    entries, todo = stored_cells("camming", keys, "sweep cells", show_progress)
     prog = Progress("camming sweep", len(todo)) if show_progress and todo else None
 
     def job(i):

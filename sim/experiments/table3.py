@@ -120,6 +120,19 @@ def cell_key(suite: dict, case: TrackingCase, params, cam_path, engine: str) -> 
                         store.source_digest("sim.experiments.table3"))
 
 
+def stored_cells(kind: str, keys, noun: str, show_progress: bool, reuse: bool = True) -> tuple[dict, list[int]]:
+    """The store's entries of the cells keyed by keys ({index: entry}) and the indices still to run;
+    says on stderr how many it reused (Table III here, the camming sweep in sim.experiments.camming)."""
+    from generator.core import store
+    reuse = reuse and store.reuse_enabled()
+    entries = {i: store.lookup(kind, k) for i, k in enumerate(keys)} if reuse else {}
+    entries = {i: e for i, e in entries.items() if e is not None}
+    todo = [i for i in range(len(keys)) if i not in entries]
+    if show_progress and entries and not store.quiet():
+        print(f"{kind}: reused {len(entries)} of {len(keys)} {noun} ({store.kind_dir(kind)})", file=sys.stderr, flush=True)
+    return entries, todo
+
+
 def run_table3_cases(suite_path, cases, rig_path=None, cam_path=None, engine="python", jobs=None,
                      show_progress=True, traces: dict | None = None, reuse: bool = True) -> list[dict]:
     """Every case on its own fresh rig, in parallel; results in case order.  With a dict as
@@ -137,13 +150,7 @@ def run_table3_cases(suite_path, cases, rig_path=None, cam_path=None, engine="py
     from sim.rigparams import load_rig
     suite, params = load_suite(suite_path), load_rig(rig_path)
     keys = [cell_key(suite, c, params, cam_path, engine) for c in cases]
-    reuse = reuse and store.reuse_enabled()
-    entries = {i: store.lookup("table3", k) for i, k in enumerate(keys)} if reuse else {}
-    entries = {i: e for i, e in entries.items() if e is not None}
-    todo = [i for i in range(len(cases)) if i not in entries]
-    if show_progress and entries and not store.quiet():
-        print(f"table3: reused {len(entries)} of {len(cases)} cells ({store.kind_dir('table3')})",
-              file=sys.stderr, flush=True)
+    entries, todo = stored_cells("table3", keys, "cells", show_progress, reuse)
     prog = Progress("table3", len(todo)) if show_progress and todo else None
     if todo:
         jobs = jobs or os.cpu_count() or 1
