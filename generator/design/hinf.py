@@ -75,8 +75,8 @@ class Ss:
         # of a range's design time.
         eye = np.eye(n)
         sol = np.linalg.solve(x[:, None, None] * eye - self.A, np.broadcast_to(self.B, (x.size, n, 1)))
-        for k in range(x.size):
-            out[k] = (self.C @ sol[k])[0, 0] + self.D[0, 0]
+        for k in range(x.size):     # the 1 x n product stays per point: a batched matmul may sum in
+            out[k] = (self.C @ sol[k])[0, 0] + self.D[0, 0]     # another order (last bits)
         return out
 
 
