@@ -68,6 +68,18 @@ def _sos_rows(name: str, sos) -> list:
     return [[float(r[0]), float(r[1]), float(r[2]), float(r[4]), float(r[5])] for r in rows]
 
 
+def relearn_gain(rc: dict) -> float:
+    """The relearn gain k_relearn of a suite's repetitive record: the largest learning gain of its
+    Q that the design found robustly stable (its k_r_rule candidates: each passed the level < 1
+    against the measured plants, generator.design.plugins.choose_robust_q); k_r itself for a suite
+    of the former rule (k_r was then already the largest).  The firmware learns with it in a relearn
+    window (render.DEFAULT_CONFIG relearn_revs, relearn_speed_rel; docs/camming.md)."""
+    k_r = float(rc["k_r"])
+    rule = rc.get("k_r_rule") or {}
+    stable = [float(c["k_r"]) for c in rule.get("candidates", []) if float(c["level"]) < 1.0]
+    return max([k_r, *stable])
+
+
 def _rc_record(name: str, rc: dict, n_per_rev: int) -> dict:
     n = int(rc["n"])
     if n != n_per_rev:
@@ -87,7 +99,8 @@ def _rc_record(name: str, rc: dict, n_per_rev: int) -> dict:
     if n <= real.g_lead:
         raise InputError(f"controller {name}: repetitive N = {n} must exceed the advance {real.g_lead}")
     return {"n": n, "g_taps": _floats(real.g_taps), "g_lead": real.g_lead, "q_taps": _floats(real.q_taps),
-            "q_lead": real.q_lead, "size": n + real.tail, "sec": [_floats(r) for r in real.sections]}
+            "q_lead": real.q_lead, "size": n + real.tail, "sec": [_floats(r) for r in real.sections],
+            **({"relearn_beta": beta} if (beta := relearn_gain(rc) / float(rc["k_r"])) != 1.0 else {})}
 
 
 def _ff_record(name: str, ff: dict) -> dict:

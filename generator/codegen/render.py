@@ -96,6 +96,12 @@ DEFAULT_CONFIG = {
     "rc_follow_min_scale": 0.1,     # ... between scales of at least this (below it the LVDT noise, not the
                                     # cam, sets the error: the memory would not scale, README results)
     "master_speed_check": 1,        # 1: a master outside the build's speed range while tracking is the MASTER_SPEED fault
+    # the learning-gain schedule (docs/camming.md "The relearn schedule"): the memory learns with
+    # k_relearn (the largest robustly stable gain of its Q) for relearn_revs master revolutions after a
+    # switch into the controller, and after the master's period moves by more than relearn_speed_rel
+    # from the one the memory learned at; k_r (the least predicted steady error) otherwise
+    "relearn_revs": 20,             # revolutions at k_relearn: measured on the 300 -> 600 r/min ramp and the auto switches
+    "relearn_speed_rel": 0.05,      # 5 %: above the +-2 % cutting-load ripple (which must stay at k_r), far below a ramp
     "auto_rc_transfer": 0,          # automatic switches reset the repetitive memory (keep: 1.4 mm after E -> D
                                     # on the scale ramp; reset: within the incoming controller's own error),
                                     # measured: tests/test_firmware_auto_ramp.py
@@ -119,6 +125,10 @@ def _derive_config(cfg: dict, model: dict) -> dict:
         * max(1.0, cfg["init_scale"])
     if peak >= cfg["soft_limit_m"]:
         raise InputError(f"cam table reaches {peak:.6g} m, beyond the soft limits +-{cfg['soft_limit_m']} m")
+    if not (isinstance(cfg["relearn_revs"], int) and 0 <= cfg["relearn_revs"] <= 1000):
+        raise InputError(f"relearn_revs {cfg['relearn_revs']!r}: give a whole number of revolutions, 0-1000")
+    if not 0 < cfg["relearn_speed_rel"] < 1:
+        raise InputError(f"relearn_speed_rel {cfg['relearn_speed_rel']!r}: give a fraction of the period, 0-1")
     if cfg["max_enc_step_counts"] is None:
         cfg["max_enc_step_counts"] = int(math.ceil((cfg["v_max_m_s"] * dt + cfg["enc_jump_margin_m"])
                                                    / cfg["encoder_m_per_count"]))

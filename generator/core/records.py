@@ -177,6 +177,9 @@ class FwRc(_Record):
     q_lead: int
     size: int
     sec: list[Annotated[list[float], Meta(min_length=5, max_length=5)]]
+    # k_relearn / k_r: the factor on the memory's learning input in a relearn window (after a switch
+    # into the controller or a master speed change; generator.codegen.fwmodel.relearn_gain); 1: none
+    relearn_beta: float = 1.0
 
 
 class FwFf(_Record):

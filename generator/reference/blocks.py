@@ -212,6 +212,9 @@ class RepetitiveController:
         if interp not in LAG_INTERP_POINTS:
             raise ValueError(f"interp must be one of {LAG_INTERP_POINTS}, got {interp}")
         self.interp = int(interp)
+        # the learning input's factor (1, or k_relearn / k_r in a relearn window: the firmware's
+        # relearn schedule, generator.reference.relearn); it scales how fast s moves, not what u = M v means
+        self.learn_gain = 1.0
         n_top = max(float(des.n), float(n_max or 0.0))
         if float(des.n).is_integer() and n_top == des.n:
             self.size = max(int(des.n) + self._tail, g.size)     # a whole-tick period: the paper's memory
@@ -266,7 +269,7 @@ class RepetitiveController:
         else:
             u = self._read_y()
         v = self._taps_dot(self._q, self._q_lead)
-        self._buf[self._k % self.size] = v + float(e)
+        self._buf[self._k % self.size] = v + self.learn_gain * float(e)
         if self._sections is not None:                 # y[j] = sum_i g_i s[k - i], then 1/B^+ as sections
             j = self._k - self._g_lead
             y = float(self._g @ self._buf[(self._k - np.arange(self._g.size)) % self.size])

@@ -152,12 +152,14 @@ class PyMasterRun:
     experiment; run_revs(k) as MasterRun.run_revs."""
 
     def __init__(self, suite: dict, case, master, rig_params=None, cam_profile_m=None):
-        from generator.codegen.render import LAG_DEADBAND_TICKS, master_block
-        from generator.codegen.fwmodel import speed_range
+        from generator.codegen.render import DEFAULT_CONFIG, LAG_DEADBAND_TICKS, master_block
+        from generator.codegen.fwmodel import relearn_gain, speed_range
         from generator.core.cam import fourier_resample, synth_cam
         from generator.core.master import ticks_per_rev
         from generator.reference.blocks import MasterLag, RepetitiveController
         from generator.reference.controllers import plugin_designs, reference_controller
+        from generator.reference.relearn import RelearnSchedule
+        from generator.design.plugins import plugins_for_n
 
         from sim.boards.emulator import DENSE_TABLE_N, MASTER_COUNTS_PER_TICK
         self.master = master
@@ -173,6 +175,12 @@ class PyMasterRun:
             rc_des, _ = plugin_designs(entry, n_int)
             self.ctrl.rc = RepetitiveController(rc_des, n_max=mb["lag_max"], interp=mb["interp"])
         self.lag = MasterLag(self.cpr, mb["lag_min"], mb["lag_max"], n_int, LAG_DEADBAND_TICKS)
+        self.relearn = None
+        if self.ctrl.rc is not None:                  # the firmware's learning-gain schedule
+            rc_json = plugins_for_n(entry, n_int)["rc"]
+            self.relearn = RelearnSchedule(relearn_gain(rc_json) / float(rc_json["k_r"]),
+                                           DEFAULT_CONFIG["relearn_revs"], DEFAULT_CONFIG["relearn_speed_rel"],
+                                           self.cpr)
         self.scale = float(case.scale)
         self.rig = Rig(rig_params, seed=case.seed)
         self.m = n_int
@@ -212,6 +220,7 @@ class PyMasterRun:
             lag = self.lag.step(c)
             if self.ctrl.rc is not None:
                 self.ctrl.rc.set_lag(lag)
+                self.ctrl.rc.learn_gain = self.relearn.step(d, lag, self.lag.valid)
             ph = c * nt
             prev = np.empty(p + 1)
             for i in range(p + 1):
