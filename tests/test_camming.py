@@ -133,11 +133,12 @@ def test_memory_follows_a_rippling_master(default_suite):
     assert tail < 0.03
 
 
-@pytest.mark.parametrize("spec", ("540", "ripple:600:0.02:2"))
+@pytest.mark.parametrize("spec", ("540", "ripple:600:0.02:2", "step:500:600:0.5"))
 def test_python_twin_and_generated_c_agree_off_whole_ticks(default_suite, spec):
     """The Python reference (sim.experiments.tracking.PyMasterRun) and the generated C (sim.boards.emulator.MasterRun)
-    at a speed of no whole number of ticks and under ripple: the same metrics (measured equal to
-    the printed digits, seed 0), asserted within 1 %."""
+    at a speed of no whole number of ticks, under ripple and through a speed step (whose 20 % move
+    of the period starts the relearn window, generator.reference.relearn, in both): the same
+    metrics (measured equal to the printed digits, seed 0), asserted within 1 %."""
     from sim.boards.emulator import run_master_case_c
     from sim.experiments.tracking import TrackingCase, run_master_case
     case = TrackingCase("F", 1.0, settle_cycles=10)
