@@ -100,8 +100,13 @@ DEFAULT_CONFIG = {
     # k_relearn (the largest robustly stable gain of its Q) for relearn_revs master revolutions after a
     # switch into the controller, and after the master's period moves by more than relearn_speed_rel
     # from the one the memory learned at; k_r (the least predicted steady error) otherwise
-    "relearn_revs": 20,             # revolutions at k_relearn: measured on the 300 -> 600 r/min ramp and the auto switches
-    "relearn_speed_rel": 0.05,      # 5 %: above the +-2 % cutting-load ripple (which must stay at k_r), far below a ramp
+    "relearn_revs": 20,             # revolutions at k_relearn after a speed change (ramp 300 -> 600 r/min, seeds 0-2: 10 and 15
+                                    # leave more unlearned 15-20 revolutions after it, 25 and 30 more noise; docs/camming.md)
+    "relearn_speed_rel": 0.05,      # 5 %: above the +-2 % cutting-load ripple (which stays at k_r), far below a ramp
+    "relearn_switch_revs": 20,      # revolutions at k_relearn after an automatic switch into the controller (0: none) ...
+    "relearn_switch_delay_revs": 0, # ... once this many revolutions have passed (2 lost the auto ramps' gain; docs/camming.md)
+    "relearn_manual_switch": 0,     # 1: a manual switch opens the window too (measured: the phase map's A->F and F->A at
+                                    # constant scale, rig seed 2, 10 -> 50 of 50 phases over; tests/test_firmware_switch_phases.py)
     "auto_rc_transfer": 0,          # automatic switches reset the repetitive memory (keep: 1.4 mm after E -> D
                                     # on the scale ramp; reset: within the incoming controller's own error),
                                     # measured: tests/test_firmware_auto_ramp.py
@@ -127,6 +132,11 @@ def _derive_config(cfg: dict, model: dict) -> dict:
         raise InputError(f"cam table reaches {peak:.6g} m, beyond the soft limits +-{cfg['soft_limit_m']} m")
     if not (isinstance(cfg["relearn_revs"], int) and 0 <= cfg["relearn_revs"] <= 1000):
         raise InputError(f"relearn_revs {cfg['relearn_revs']!r}: give a whole number of revolutions, 0-1000")
+    if not (isinstance(cfg["relearn_switch_revs"], int) and 0 <= cfg["relearn_switch_revs"] <= 1000):
+        raise InputError(f"relearn_switch_revs {cfg['relearn_switch_revs']!r}: give a whole number of revolutions, 0-1000")
+    if not (isinstance(cfg["relearn_switch_delay_revs"], int) and 0 <= cfg["relearn_switch_delay_revs"] <= 1000):
+        raise InputError(f"relearn_switch_delay_revs {cfg['relearn_switch_delay_revs']!r}: give a whole number of "
+                         "revolutions, 0-1000")
     if not 0 < cfg["relearn_speed_rel"] < 1:
         raise InputError(f"relearn_speed_rel {cfg['relearn_speed_rel']!r}: give a fraction of the period, 0-1")
     if cfg["max_enc_step_counts"] is None:

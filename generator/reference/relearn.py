@@ -19,8 +19,10 @@ class RelearnSchedule:
         self.left = 0                   # master counts still learned at k_relearn
         self.lag_learn = 0.0            # the period the memory learns at (0: no estimate yet)
 
-    def start(self) -> None:
-        self.left = self.counts
+    def start(self, counts: int | None = None) -> None:
+        """A window of `counts` master counts (default: the speed trigger's); one in progress is
+        extended, never shortened."""
+        self.left = max(self.left, self.counts if counts is None else int(counts))
 
     def step(self, dcount: int, lag: float, valid: bool) -> float:
         """One tick, after the master-lag block: dcount its counts, lag the period in force (the
