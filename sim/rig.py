@@ -80,6 +80,27 @@ class Rig:
     def state(self) -> np.ndarray:
         return np.array(self._ffi.unpack(self._r.x, len(self._r.x)))
 
+    def sos_loop(self, sos_rows, z: np.ndarray, u_limit_m: float, ref_m: np.ndarray, y_m: float,
+                 y_bound_m: float) -> tuple[np.ndarray, float, bool]:
+        """The feedback-only closed loop in C for len(ref_m) periods (hc_rig_sos_loop, rig.h): e = r - y
+        through the biquads `sos_rows` ({b0, b1, b2, a1, a2} per row; state z, 2 per row, updated in
+        place), clipped to +-u_limit_m, into the rig.  Returns (e for the periods run, the last
+        reading, stopped), stopped when a reading is not finite, beyond y_bound_m, or an end stop
+        was hit; bit for bit the Python loop of sim.experiments.validate.sensitivity_sweep."""
+        c = np.ascontiguousarray(sos_rows, dtype=np.float64)
+        ref = np.ascontiguousarray(ref_m, dtype=np.float64)
+        if c.ndim != 2 or c.shape[1] != 5 or z.dtype != np.float64 or z.size != 2 * c.shape[0] \
+                or not z.flags.c_contiguous:
+            raise ValueError("sos_loop: rows of 5 coefficients and a contiguous float64 state of 2 per row")
+        e = np.empty(ref.size)
+        f = self._ffi
+        y, stopped = f.new("double *", float(y_m)), f.new("int *")
+        done = self._lib.hc_rig_sos_loop(self._r, f.cast("double *", f.from_buffer(c)), c.shape[0],
+                                         f.cast("double *", f.from_buffer(z)), float(u_limit_m),
+                                         f.cast("double *", f.from_buffer(ref)), ref.size, float(y_bound_m),
+                                         y, f.cast("double *", f.from_buffer(e)), stopped)
+        return e[:done], float(y[0]), bool(stopped[0])
+
     def run(self, v3m: np.ndarray) -> dict[str, np.ndarray]:
         """Run the set-point sequence (one value per control period) entirely in C."""
         u = np.ascontiguousarray(v3m, dtype=np.float64)

@@ -35,7 +35,7 @@ TIERS = {
         rig_physics rig_eval steady store supervisor_bulk_decode supervisor_decoder supervisor_desk
         verdicts zpetc bands firmware_build firmware_host firmware_select firmware_switch firmware_scale_ff
         firmware_scale_rate firmware_perf firmware_safety cli_errors bad_inputs cam_checks conditions
-        docs_render rig_integrator rc_sections""",
+        docs_render rig_integrator rc_sections validate_c""",
     "integration": """emulator_batch emulator_realtime fault_injection_rig firmware_switch_rig firmware_switch_phases firmware_fuzz
         pil rig_frf rig_margin rig_variants rpm suite report tracking_cli validate_cli campaign_run
         supervisor_app supervisor_identity supervisor_kill supervisor_live supervisor_bench bench

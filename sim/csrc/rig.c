@@ -466,6 +466,39 @@ void hc_rig_run(hc_rig *r, const double *v3m, int64_t n,
     }
 }
 
+int64_t hc_rig_sos_loop(hc_rig *r, const double *sos, int n_sections, double *z, double u_limit_m,
+                        const double *ref_m, int64_t n, double y_bound_m, double *y_m, double *e_m,
+                        int *stopped)
+{
+    hc_rig_out o;
+    double y = *y_m;
+    *stopped = 0;
+    for (int64_t k = 0; k < n; k++) {
+        const double e = ref_m[k] - y;
+        double x = e + 0.0;                 /* the controller's e + u_rc, with no plug-in */
+        e_m[k] = e;
+        for (int i = 0; i < n_sections; i++) {
+            const double *c = sos + 5 * i;
+            double *s = z + 2 * i;
+            const double ys = c[0] * x + s[0];
+            s[0] = c[1] * x - c[3] * ys + s[1];
+            s[1] = c[2] * x - c[4] * ys;
+            x = ys;
+        }
+        /* the DAC range; a NaN passes, as numpy's clip lets it */
+        const double u = x < -u_limit_m ? -u_limit_m : (x > u_limit_m ? u_limit_m : x);
+        hc_rig_step(r, u, &o);
+        y = o.encoder_m;
+        if (!isfinite(y) || fabs(y) > y_bound_m || r->stop_hits) {
+            *y_m = y;
+            *stopped = 1;
+            return k + 1;
+        }
+    }
+    *y_m = y;
+    return n;
+}
+
 void hc_rig_derivatives(const hc_rig *r, double v3m, double *dx)
 {
     hc_inputs u;

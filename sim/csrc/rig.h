@@ -141,6 +141,18 @@ void hc_rig_run_sine(hc_rig *r, double amplitude_m, double freq_hz, double t0, i
 void hc_rig_run(hc_rig *r, const double *v3m, int64_t n,
                 double *lvdt_m, double *encoder_m, double *position_m);
 
+/* The validation's closed loop (sim.experiments.validate.sensitivity_sweep), n periods, the same
+ * operations in the same order as its Python loop (bit for bit; tests/test_validate_c.py):
+ *   e[k] = ref[k] - y;  u = clip(K_fb(e + 0.0), +-u_limit);  y = encoder reading after the period,
+ * K_fb the cascade of n_sections biquads, rows {b0, b1, b2, a1, a2}, transposed direct form II
+ * (generator.reference.blocks.SosFilter), its state z (2 per section) carried in and out.
+ * y_m: the reading the first period starts from, on return the last one.  Stops after the first
+ * period whose reading is not finite, exceeds y_bound_m in magnitude, or comes with an end-stop
+ * hit since init (*stopped = 1, else 0); returns the periods run. */
+int64_t hc_rig_sos_loop(hc_rig *r, const double *sos, int n_sections, double *z, double u_limit_m,
+                        const double *ref_m, int64_t n, double y_bound_m, double *y_m, double *e_m,
+                        int *stopped);
+
 /* Flows into chambers 1 and 2 (m^3/s) at spool position xs and the given
  * pressures: the main stage's metering law on its own, for tests. */
 void hc_rig_valve_flows(const hc_rig_params *p, double xs, double p1, double p2, double ps,

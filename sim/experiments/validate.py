@@ -72,15 +72,29 @@ def step_table(params: RigParams, sos, amplitudes_mm=STEP_AMPLITUDES_MM, seed: i
     return step_rms_differences(results, params.dt, window_s)
 
 
+SWEEP_ENGINES = ("c", "python")
+
+
 def sensitivity_sweep(params: RigParams, sos, amplitude_mm: float, freqs_hz: np.ndarray,
                       seed: int = 0, settle_periods: float = 2.0, measure_periods: int = 2,
-                      min_s: float = 0.05) -> tuple[np.ndarray, np.ndarray, bool]:
+                      min_s: float = 0.05, engine: str = "c") -> tuple[np.ndarray, np.ndarray, bool]:
     """Measured S(jw) = e / r at each frequency (reference sine of amplitude_mm); the rig keeps
     running from one frequency to the next, as the analyzer's sweep does.  Returns (freqs, S,
-    unstable)."""
+    unstable).
+
+    engine "python" runs the loop tick by tick here, through the reference controller
+    (generator.reference.blocks); "c" runs the same operations in the same order in the rig's
+    library (Rig.sos_loop, hc_rig_sos_loop), bit for bit the same (tests/test_validate_c.py) and
+    about 30x faster: the validation of a suite (11 amplitudes x 40 frequencies x 6 controllers,
+    about 3.8 M ticks) was most of `hydracam validate`."""
+    if engine not in SWEEP_ENGINES:
+        raise ValueError(f"engine {engine!r}: expected one of {', '.join(SWEEP_ENGINES)}")
     rig = Rig(params, seed)
     ctrl = ReferenceController(SosFilter(sos))
     dt = rig.dt
+    if engine == "c":
+        rows = ctrl.feedback.sos[:, [0, 1, 2, 4, 5]]            # {b0, b1, b2, a1, a2}, a0 = 1
+        z = np.zeros(2 * rows.shape[0])
     amp = amplitude_mm * 1e-3
     out = np.full(freqs_hz.size, np.nan, complex)
     f_exact = np.array(freqs_hz, float)
@@ -93,13 +107,18 @@ def sensitivity_sweep(params: RigParams, sos, amplitude_mm: float, freqs_hz: np.
         n = n_settle + n_meas
         t = dt * np.arange(n)
         r = amp * np.sin(2 * np.pi * f * t)
-        e = np.empty(n)
-        for k in range(n):
-            e[k] = r[k] - y
-            u = ctrl.step(r[k:k + 1], y)
-            y = rig.step(u).encoder_m
-            if not np.isfinite(y) or abs(y) > 0.02 or rig.stop_hits:
+        if engine == "c":
+            e, y, stopped = rig.sos_loop(rows, z, ctrl.u_limit_m, r, y, 0.02)
+            if stopped:
                 return f_exact, out, True
+        else:
+            e = np.empty(n)
+            for k in range(n):
+                e[k] = r[k] - y
+                u = ctrl.step(r[k:k + 1], y)
+                y = rig.step(u).encoder_m
+                if not np.isfinite(y) or abs(y) > 0.02 or rig.stop_hits:
+                    return f_exact, out, True
         tm = t[n_settle:]
         out[i] = fundamental(e[n_settle:], f, dt, tm) / fundamental(r[n_settle:], f, dt, tm)
         f_exact[i] = f
