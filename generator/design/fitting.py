@@ -157,11 +157,16 @@ def fit_nominal(freqs_hz, p_o, m=None, *, n_starts: int = 12, seed: int = 0,
     wt = _weights(p_o, m, rel_se)
 
     s_ext = 1j * w[-1] * np.linspace(1.1, 2.5, 8)
+    s_all, n = np.concatenate((s, s_ext)), s.size
 
     def residual(x):
-        r = np.log(_model_response(x, s) / p_o)
+        # the model at the band's points and beyond it in one call (elementwise arithmetic: each
+        # point's value is the one a call on that point alone gives), then the logarithms on the
+        # same slices as three calls had them; the model evaluation was a quarter of a design
+        p_all = _model_response(x, s_all)
+        r = np.log(p_all[:n] / p_o)
         # No unobserved resonance: beyond the band the model must not rise above its edge value.
-        rise = np.log(np.abs(_model_response(x, s_ext))) - np.log(np.abs(_model_response(x, s[-1:])))
+        rise = np.log(np.abs(p_all[n:])) - np.log(np.abs(p_all[n - 1:n]))
         return np.concatenate((r.real * wt, r.imag * wt, 10.0 * np.maximum(rise, 0.0)))   # not np.r_: 7 % of a design
 
     def solve(x0, lo, hi):
@@ -267,17 +272,20 @@ def fit_wr(freqs_hz, m, seed: int = 0, plant=None, edge_m: float | None = None) 
     w_low = w_data[0] * np.logspace(-np.log10(20), 0, 9)[:-1]
     log_low = np.full(w_low.size, np.log(m_data[0]))
 
+    w_both, n_w = np.concatenate((w, w_low)), w.size
+
     def shape(y):  # log|H(jw)| of the unit-gain shape, y = log [wz, zz, wp, zp]
         return _wr_logmag(np.concatenate(([0.0], y)), w)
 
-    def shape_low(y):
-        return _wr_logmag(np.concatenate(([0.0], y)), w_low)
+    def shapes(y):  # the same on w and on w_low, in one call (a third of a W_r fit was call overhead)
+        lh = _wr_logmag(np.concatenate(([0.0], y)), w_both)
+        return lh[:n_w], lh[n_w:]
 
     if plant is None:
         def objective(y):
-            lh = shape(y)
+            lh, lh_low = shapes(y)
             g = np.max(logm - lh)
-            return float(np.sum(lh + g - logm) + np.sum(np.maximum(shape_low(y) + g - log_low, 0.0)))
+            return float(np.sum(lh + g - logm) + np.sum(np.maximum(lh_low + g - log_low, 0.0)))
     else:
         p_mag = np.abs(np.asarray(plant, complex))
         if p_mag.shape != w_data.shape or not np.all(np.isfinite(p_mag)):
@@ -286,9 +294,9 @@ def fit_wr(freqs_hz, m, seed: int = 0, plant=None, edge_m: float | None = None) 
         m_lin = np.exp(logm)
 
         def objective(y):
-            lh = shape(y)
+            lh, lh_low = shapes(y)
             g = np.max(logm - lh)
-            rise = np.maximum(np.exp(shape_low(y) + g) - m_lin[0], 0.0)
+            rise = np.maximum(np.exp(lh_low + g) - m_lin[0], 0.0)
             return float(np.sum(weight * (np.exp(lh + g) - m_lin)) + p_mag[0] * np.sum(rise))
 
     w_lo, w_hi = np.log(w_data[0] / 10), np.log(w_data[-1] * 100)
