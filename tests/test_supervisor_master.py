@@ -63,7 +63,7 @@ def test_served_master_step_shows_its_speed_and_a_new_segment(default_suite_file
     board = start_board(default_suite_file, ("F",), extra=("--master", "step:500:600:6"))
     box = {}
 
-    def shown(app, rpm_at) -> bool:
+    def drawn(app, rpm_at) -> bool:
         # the panels render on their own timer, behind the state under load (a fresh clone at load 5
         # read the table before the board's names and the segment's second revolution were drawn)
         last = text(app, "#segments").splitlines()[-1]
@@ -77,13 +77,13 @@ def test_served_master_step_shows_its_speed_and_a_new_segment(default_suite_file
             st = app.session.state
             assert await until(pilot, lambda: st.snapshot(1).board.master_speed_rps is not None
                                and (st.snapshot(1).segments or [{}])[-1].get("revolutions", 0) >= 2, 10.0)
-            await until(pilot, lambda: shown(app, 500.0), 5.0)
+            await until(pilot, lambda: drawn(app, 500.0), 5.0)
             snap = st.snapshot(1)
             box["before"] = (snap.board.master_speed_rps * 60, [dict(r) for r in snap.segments], text(app, "#board"),
                              text(app, "#segments"))
             assert await until(pilot, lambda: st.snapshot(1).segments[-1]["band_rpm"] == 600.0
                                and st.snapshot(1).segments[-1]["revolutions"] >= 3, 15.0)
-            await until(pilot, lambda: shown(app, 600.0), 5.0)
+            await until(pilot, lambda: drawn(app, 600.0), 5.0)
             snap = st.snapshot(1)
             box["after"] = (snap.board.master_speed_rps * 60, [dict(r) for r in snap.segments], text(app, "#board"),
                             text(app, "#segments"))
