@@ -559,8 +559,9 @@ def test_table_change_transient_is_bounded(table_change):
 
 @pytest.mark.acceptance
 @pytest.mark.xfail(strict=True, reason="issue 29's table-change criterion is not met: the carried-over memory "
-                   "relearns the tables' difference over about 8 revolutions, per-revolution RMS up to 5.45 um "
-                   "against table 1's steady 3.97 + 2 x 0.55 um (docs/camming.md)")
+                   "relearns the tables' difference over about 8 revolutions, per-revolution RMS up to 5.86 um "
+                   "against table 1's steady 3.83 + 2 x 0.61 um (measured 2026-12-18, k_r 0.25; a relearn window "
+                   "from the blend: 5.91, docs/camming.md)")
 def test_table_change_transient_within_the_incoming_tables_steady_error(table_change):
     """Issue 29: no transient above the incoming table's steady error plus its spread: every
     revolution after select_cam has an RMS error at most table 1's steady per-revolution mean
