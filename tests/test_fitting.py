@@ -115,3 +115,19 @@ def test_bad_input_fails_loudly():
         fit_nominal(FREQS_HZ[:5], np.ones(5))
     with pytest.raises(ValueError):
         fit_wr(FREQS_HZ, np.full(FREQS_HZ.size, np.nan))
+
+
+def test_jacobian_points_are_the_residual_points_bit_for_bit():
+    """The nominal fit's finite-difference Jacobian evaluates its perturbed points in one call
+    (fitting._model_response_rows); each row must be the single-point model exactly, or the fit
+    (and every design) would move with the batching.  400 rows x 72 points is above numpy's
+    temporary-elision size, where an in-place loop rounded otherwise before the rows were written
+    with named operands (the fit's batches are 9-10 rows)."""
+    from generator.design.fitting import N_SECTIONS, _model_response, _model_response_rows
+    rng = np.random.default_rng(5)
+    s = 1j * np.r_[W, W[-1] * np.linspace(1.1, 2.5, 8)]
+    for n_par in (2 * N_SECTIONS, 2 * N_SECTIONS + 1):
+        xs = np.c_[rng.uniform(np.log(W[0] / 10), np.log(W[-1] * 20), (400, n_par))]
+        xs[:, 1:2 * N_SECTIONS:2] = rng.uniform(np.log(0.05), np.log(50.0), (400, N_SECTIONS))
+        rows = _model_response_rows(xs, s)
+        assert all(np.array_equal(rows[i], _model_response(xs[i], s)) for i in range(len(xs)))

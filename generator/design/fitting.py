@@ -82,6 +82,33 @@ def _model_response(x, s):
     return p
 
 
+def _model_response_rows(xs, s):
+    """_model_response(x, s) for every row x of xs in one evaluation (the points of a
+    finite-difference Jacobian), bit for bit row by row (tests/test_fitting.py checks it): each
+    element gets the same operations in the same order; the exponentials are taken row by row on
+    the same slices; and every operand is a named array, because numpy reuses a large temporary in
+    place (its temporary elision, above 256 KiB) and the in-place loop rounded otherwise on this
+    machine (400 rows x 72 points differed in the last bit, 200 rows did not)."""
+    wn = np.array([np.exp(x[0:2 * N_SECTIONS:2]) for x in xs])
+    z = np.array([np.exp(x[1:2 * N_SECTIONS:2]) for x in xs])
+    d = np.ones((xs.shape[0], s.size), dtype=s.dtype)
+    for k in range(N_SECTIONS):
+        w_k, z_k2 = wn[:, k:k + 1], 2 * z[:, k:k + 1]
+        q = s / w_k
+        q2 = q ** 2
+        zs = z_k2 * s
+        lin = zs / w_k
+        quad = q2 + lin
+        term = quad + 1
+        d = d * term
+    p = 1.0 / d
+    if xs.shape[1] > 2 * N_SECTIONS:
+        qz = s / np.array([[np.exp(x[2 * N_SECTIONS])] for x in xs])
+        zero = qz + 1.0
+        p = p * zero
+    return p
+
+
 def sections_to_den(wn, zeta) -> np.ndarray:
     """Denominator (descending s, constant term 1) of prod (s^2/wn^2 + 2 zeta s/wn + 1)."""
     den = np.array([1.0])
@@ -159,19 +186,27 @@ def fit_nominal(freqs_hz, p_o, m=None, *, n_starts: int = 12, seed: int = 0,
     s_ext = 1j * w[-1] * np.linspace(1.1, 2.5, 8)
     s_all, n = np.concatenate((s, s_ext)), s.size
 
-    def residual(x):
-        # the model at the band's points and beyond it in one call (elementwise arithmetic: each
-        # point's value is the one a call on that point alone gives), then the logarithms on the
-        # same slices as three calls had them; the model evaluation was a quarter of a design
-        p_all = _model_response(x, s_all)
+    def residual_of(p_all):
         r = np.log(p_all[:n] / p_o)
         # No unobserved resonance: beyond the band the model must not rise above its edge value.
         rise = np.log(np.abs(p_all[n:])) - np.log(np.abs(p_all[n - 1:n]))
         return np.concatenate((r.real * wt, r.imag * wt, 10.0 * np.maximum(rise, 0.0)))   # not np.r_: 7 % of a design
 
+    def residual(x):
+        # the model at the band's points and beyond it in one call (elementwise arithmetic: each
+        # point's value is the one a call on that point alone gives), then the logarithms on the
+        # same slices as three calls had them; the model evaluation was a quarter of a design
+        return residual_of(_model_response(x, s_all))
+
+    def jacobian_points(_fun, points):
+        # least_squares' map for its forward-difference Jacobian (its own steps): the model at all
+        # n + 1 perturbed points in one evaluation, each row bit for bit residual(x); the
+        # column-by-column calls were two thirds of the nominal fit
+        return [residual_of(p) for p in _model_response_rows(np.array(list(points)), s_all)]
+
     def solve(x0, lo, hi):
         x0 = np.clip(x0, lo + 1e-6, hi - 1e-6)
-        return least_squares(residual, x0, bounds=(lo, hi), method="trf", max_nfev=400)
+        return least_squares(residual, x0, bounds=(lo, hi), method="trf", max_nfev=400, workers=jacobian_points)
 
     rng = np.random.default_rng(seed)
     lo = np.tile([np.log(w[0] / 10), np.log(ZETA_MIN)], N_SECTIONS)
