@@ -61,11 +61,11 @@ def test_every_request_phase_hands_over_within_the_incoming_steady_error(default
 
 @pytest.mark.acceptance
 @pytest.mark.parametrize("seed", [1, pytest.param(2, marks=pytest.mark.xfail(strict=False, reason=(
-    "measured 2026-12-18 with the relearn schedule (main 6148275 + branch relearn): on rig seed 2 20 of 50 phases "
-    "are over: A->F at 1.0 at all 10, 15.0 against 12.1 + 1.3 um (1.6 um; unchanged by the schedule: the memory "
-    "reset's first-revolution floor, docs/operator.md section 8), and A->E auto at 0.8 at all 10, 13.8 against "
-    "10.8 + 1.4 (11.8 before: k_relearn after the automatic switch amplifies the non-repeating error at constant "
-    "scale); a window after manual switches too put 50 of 50 over (docs/camming.md)")))])
+    "measured 2026-12-18 after merging main df2a15e (robust4's plug-in design: another suite): on rig seed 2 "
+    "A->F at 1.0 is over at all 10 phases, 15.0 against 12.1 + 1.3 um (1.6 um), A->E auto at 0.8 11.8 against "
+    "10.8 + 1.4, A->F at 0.8 11.4 against 10.9 + 1.4; on the suite before the merge all 50 were within (16.8 "
+    "against 15.0 + 2.0 the closest): the memory reset's first-revolution floor, docs/operator.md section 8; "
+    "a relearn window after automatic switches made it 20 of 50 (off by default, docs/camming.md)")))])
 def test_other_rig_seeds(default_suite, seed):
     over, label, x = _map(default_suite, seed)
     assert over <= 0.0, (f"{label} requested at index {x['request']}: transient {x['transient'] * 1e6:.1f} um "

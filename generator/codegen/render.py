@@ -103,7 +103,9 @@ DEFAULT_CONFIG = {
     "relearn_revs": 20,             # revolutions at k_relearn after a speed change (ramp 300 -> 600 r/min, seeds 0-2: 10 and 15
                                     # leave more unlearned 15-20 revolutions after it, 25 and 30 more noise; docs/camming.md)
     "relearn_speed_rel": 0.05,      # 5 %: above the +-2 % cutting-load ripple (which stays at k_r), far below a ramp
-    "relearn_switch_revs": 20,      # revolutions at k_relearn after an automatic switch into the controller (0: none) ...
+    "relearn_switch_revs": 0,       # revolutions at k_relearn after an automatic switch into the controller (0: none;
+                                    # 20 fixed one auto-ramp switch by 1.2 um but put the seed-2 phase map's A -> E auto
+                                    # at 0.8 2.0 um further over, 10 -> 20 of 50 phases: off, docs/camming.md) ...
     "relearn_switch_delay_revs": 0, # ... once this many revolutions have passed (2 lost the auto ramps' gain; docs/camming.md)
     "relearn_manual_switch": 0,     # 1: a manual switch opens the window too (measured: the phase map's A->F and F->A at
                                     # constant scale, rig seed 2, 10 -> 50 of 50 phases over; tests/test_firmware_switch_phases.py)
