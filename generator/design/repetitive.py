@@ -289,7 +289,10 @@ def s_nom(omega, des: RepetitiveDesign, s_o=None, po_kff=None) -> np.ndarray:
 # is unstable at the cam's low harmonics.  Realised instead as the remaining FIR followed by one
 # DF2T section per B^+ zero pair, each paired with its nearest zeros of F (zpk2sos 'nearest'),
 # every section is a dipole of gain ~1 and float32 rounding moves M T_o by < 1e-4.
-REALISATION_TOL = 1e-6     # max |(M_sections - M) Q T_o| on the grid (double), else ValueError
+REALISATION_TOL = 1e-5     # max |(M_sections - M) Q T_o| on the grid (double), else ValueError: an order
+# below what the float32 build that ships moves M T_o by (< 1e-4, above) and far below every range's
+# robust-stability margin (1 - level >= 2e-3 on the suites designed so far); 1e-6 refused controller C
+# of the rig study's rig 16 at 5.1e-6 (np.roots on M's taps), a realisation 20x closer than float32's
 
 
 @dataclass(frozen=True)
