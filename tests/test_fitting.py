@@ -119,8 +119,8 @@ def test_bad_input_fails_loudly():
 
 def test_jacobian_points_are_the_residual_points_bit_for_bit():
     """The nominal fit's finite-difference Jacobian evaluates its perturbed points in one call
-    (fitting._model_response_rows); each row must be the single-point model exactly, or the fit
-    (and every design) would move with the batching.  400 rows x 72 points is above numpy's
+    (fitting._model_response_rows); each row must be the single-point model (a batch of that row
+    alone) exactly, or the fit (and every design) would move with the batching.  400 rows x 72 points is above numpy's
     temporary-elision size, where an in-place loop rounded otherwise before the rows were written
     with named operands (the fit's batches are 9-10 rows)."""
     from generator.design.fitting import N_SECTIONS, _model_response, _model_response_rows

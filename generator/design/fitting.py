@@ -66,29 +66,18 @@ def lvdt_response(w_rad_s) -> np.ndarray:
     return freq_response(LVDT_NUM, LVDT_DEN, w_rad_s)
 
 
-def _sections_response(x, s):
-    wn, z = np.exp(x[0:2 * N_SECTIONS:2]), np.exp(x[1:2 * N_SECTIONS:2])
-    d = np.ones_like(s)
-    for k in range(wn.size):
-        d = d * ((s / wn[k]) ** 2 + 2 * z[k] * s / wn[k] + 1)
-    return 1.0 / d
-
-
 def _model_response(x, s):
     """All-pole sections, times the null zero (s/z_n + 1) when x carries log z_n after them."""
-    p = _sections_response(x, s)
-    if x.size > 2 * N_SECTIONS:
-        p = p * (s / np.exp(x[2 * N_SECTIONS]) + 1.0)
-    return p
+    return _model_response_rows(np.asarray(x)[None, :], s)[0]
 
 
 def _model_response_rows(xs, s):
-    """_model_response(x, s) for every row x of xs in one evaluation (the points of a
-    finite-difference Jacobian), bit for bit row by row (tests/test_fitting.py checks it): each
-    element gets the same operations in the same order; the exponentials are taken row by row on
-    the same slices; and every operand is a named array, because numpy reuses a large temporary in
-    place (its temporary elision, above 256 KiB) and the in-place loop rounded otherwise on this
-    machine (400 rows x 72 points differed in the last bit, 200 rows did not)."""
+    """The model (_model_response) at every row x of xs in one evaluation (the points of a
+    finite-difference Jacobian), each row bit for bit what a batch of that row alone gives
+    (tests/test_fitting.py checks it): the exponentials are taken row by row on the same slices,
+    and every operand is a named array, because numpy reuses a large temporary in place (its
+    temporary elision, above 256 KiB) and the in-place loop rounded otherwise on this machine
+    (400 rows x 72 points differed in the last bit, 200 rows did not)."""
     wn = np.array([np.exp(x[0:2 * N_SECTIONS:2]) for x in xs])
     z = np.array([np.exp(x[1:2 * N_SECTIONS:2]) for x in xs])
     d = np.ones((xs.shape[0], s.size), dtype=s.dtype)
