@@ -132,13 +132,9 @@ def _derive_config(cfg: dict, model: dict) -> dict:
         * max(1.0, cfg["init_scale"])
     if peak >= cfg["soft_limit_m"]:
         raise InputError(f"cam table reaches {peak:.6g} m, beyond the soft limits +-{cfg['soft_limit_m']} m")
-    if not (isinstance(cfg["relearn_revs"], int) and 0 <= cfg["relearn_revs"] <= 1000):
-        raise InputError(f"relearn_revs {cfg['relearn_revs']!r}: give a whole number of revolutions, 0-1000")
-    if not (isinstance(cfg["relearn_switch_revs"], int) and 0 <= cfg["relearn_switch_revs"] <= 1000):
-        raise InputError(f"relearn_switch_revs {cfg['relearn_switch_revs']!r}: give a whole number of revolutions, 0-1000")
-    if not (isinstance(cfg["relearn_switch_delay_revs"], int) and 0 <= cfg["relearn_switch_delay_revs"] <= 1000):
-        raise InputError(f"relearn_switch_delay_revs {cfg['relearn_switch_delay_revs']!r}: give a whole number of "
-                         "revolutions, 0-1000")
+    for key in ("relearn_revs", "relearn_switch_revs", "relearn_switch_delay_revs"):
+        if not (isinstance(cfg[key], int) and 0 <= cfg[key] <= 1000):
+            raise InputError(f"{key} {cfg[key]!r}: give a whole number of revolutions, 0-1000")
     if not 0 < cfg["relearn_speed_rel"] < 1:
         raise InputError(f"relearn_speed_rel {cfg['relearn_speed_rel']!r}: give a fraction of the period, 0-1")
     if cfg["max_enc_step_counts"] is None:
