@@ -85,8 +85,8 @@ def sensitivity_sweep(params: RigParams, sos, amplitude_mm: float, freqs_hz: np.
     engine "python" runs the loop tick by tick here, through the reference controller
     (generator.reference.blocks); "c" runs the same operations in the same order in the rig's
     library (Rig.sos_loop, hc_rig_sos_loop), bit for bit the same (tests/test_validate_c.py) and
-    about 30x faster: the validation of a suite (11 amplitudes x 40 frequencies x 6 controllers,
-    about 3.8 M ticks) was most of `hydracam validate`."""
+    about 3x faster (0.75 -> 0.25 s of CPU a sweep; the rig's own period is what is left): the
+    validation of a suite (11 amplitudes x 40 frequencies x 6 controllers, about 3.8 M ticks)."""
     if engine not in SWEEP_ENGINES:
         raise ValueError(f"engine {engine!r}: expected one of {', '.join(SWEEP_ENGINES)}")
     rig = Rig(params, seed)
