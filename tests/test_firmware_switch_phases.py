@@ -70,3 +70,51 @@ def test_other_rig_seeds(default_suite, seed):
     over, label, x = _map(default_suite, seed)
     assert over <= 0.0, (f"{label} requested at index {x['request']}: transient {x['transient'] * 1e6:.1f} um "
                          f"against {x['kept'] * 1e6:.1f} + {x['spread'] * 1e6:.1f}")
+
+
+
+def test_the_shadow_memory_is_what_the_twin_learns_in_shadow(default_suite):
+    """switch_shadow_rc R (docs/operator.md section 10): into F (a 1/B^+ recursion: its memory is reset at
+    the handover) the incoming memory learns over the warm-up's last R revolutions, each with weight
+    k_relearn / k_r / R, from zero, and holds until the handover.  Its output over the first revolution
+    after the handover is the Python twin's repetitive controller (generator.reference.blocks.
+    RepetitiveController, from zero) fed exactly that: the error of those ticks so weighted, then zero,
+    then the live error.  With the flag off the reset memory gives exactly zero there, and before the
+    handover the two runs are the same (the shadow acts on nothing)."""
+    from generator.codegen.fwmodel import relearn_gain
+    from generator.core import wire as pr
+    from generator.reference.blocks import RepetitiveController
+    from generator.reference.controllers import plugin_designs
+
+    revs = fw.DEFAULT_CONFIG["switch_shadow_rc"] or 2
+    names = list(ph.CONTROLLERS)
+    req, warm = 10 * ph.N, fw.DEFAULT_CONFIG["switch_warmup_ticks"]
+    cmds = {0: pr.encode_set_controller(0xF0, names.index("A")),
+            req: pr.encode_set_controller(0xF2, names.index("F"))}
+    n_ticks = req + warm + 3 * ph.N
+    out = {}
+    for on in (0, revs):
+        r = ph.run(ph.board(default_suite, 0, {"switch_shadow_rc": on}), cmds, n_ticks)
+        h = int(np.flatnonzero(r["controller"] == names.index("F"))[0])
+        assert not r["faults"].any() and h % ph.N in (181, 182) and h >= req + warm
+        out[on] = (r, h)
+    (r0, h0), (r1, h1) = out[0], out[revs]
+    assert h0 == h1 and np.array_equal(r0["e"][:h0], r1["e"][:h1])
+    first = slice(h1, h1 + ph.N)
+    assert np.all(r0["u_rc"][first] == 0.0)               # off: the reset memory, empty for a revolution
+    from generator.design.plugins import plugins_for_n
+    entry = default_suite["controllers"]["F"]
+    rc = RepetitiveController(plugin_designs(entry, ph.N)[0])
+    rc_json = plugins_for_n(entry, ph.N)["rc"]
+    beta = relearn_gain(rc_json) / float(rc_json["k_r"])       # the firmware's relearn_beta of F
+    e = r1["e"]
+    start = req + warm - revs * ph.N
+    learn = np.zeros(h1 + ph.N)
+    learn[start:req + warm] = e[start:req + warm] * beta / revs   # the warm-up's last revs revolutions
+    learn[h1:] = e[h1:h1 + ph.N]                                  # then the live memory's own
+    twin = rc.run(learn[start:])[h1 - start:]
+    got = r1["u_rc"][first]
+    print(f"\nshadow memory ({revs} revolutions, weight {beta:g}/{revs}) into F: first revolution after the handover, "
+          f"|u_rc| up to {np.abs(got).max() * 1e6:.2f} um; twin difference {np.abs(got - twin).max() * 1e6:.5f} um")
+    assert np.abs(got).max() > 0.1e-6                    # it holds learned revolutions ...
+    assert np.abs(got - twin).max() <= 1e-3 * np.abs(twin).max()   # ... the ones the twin learns (float32 telemetry)

@@ -72,6 +72,10 @@ DEFAULT_CONFIG = {
     "switch_record_revs": 3,        # the periodic offset: the mean of the warm-up's last 3 revolutions (one
                                     # replayed the LVDT noise and pump ripple of that revolution: issue 30,
                                     # docs/operator.md section 8)
+    "switch_shadow_rc": 2,          # R > 0: an incoming controller whose memory is reset at the handover learns its own
+                                    # memory in shadow over the warm-up's last R revolutions (a second buffer, hc_t.sw.rc_sh):
+                                    # one step at k_relearn on their mean error; 0: off (the reset memory starts empty).
+                                    # Measured: docs/operator.md section 10
     "switch_window": 1,             # 1: a warmed-up switch hands over only where the cam is quiet (handover_window);
                                     # 0: as soon as the warm-up ends (issue 30, docs/operator.md section 7)
     "switch_window_accel": 0.01,    # quiet: |r''| at most this fraction of the cam's peak |r''| ...
@@ -135,6 +139,12 @@ def _derive_config(cfg: dict, model: dict) -> dict:
     for key in ("relearn_revs", "relearn_switch_revs", "relearn_switch_delay_revs"):
         if not (isinstance(cfg[key], int) and 0 <= cfg[key] <= 1000):
             raise InputError(f"{key} {cfg[key]!r}: give a whole number of revolutions, 0-1000")
+    if not (isinstance(cfg["switch_shadow_rc"], int) and not isinstance(cfg["switch_shadow_rc"], bool)
+            and 0 <= cfg["switch_shadow_rc"] <= 8):
+        raise InputError(f"switch_shadow_rc {cfg['switch_shadow_rc']!r}: give a whole number of revolutions, 0 (off) to 8")
+    if cfg["switch_shadow_rc"] * _sizes(model)["rc_n"] > cfg["switch_warmup_ticks"]:
+        raise InputError(f"switch_shadow_rc {cfg['switch_shadow_rc']} revolutions ({cfg['switch_shadow_rc']} x "
+                         f"{_sizes(model)['rc_n']} ticks) do not fit the warm-up of {cfg['switch_warmup_ticks']} ticks")
     if not 0 < cfg["relearn_speed_rel"] < 1:
         raise InputError(f"relearn_speed_rel {cfg['relearn_speed_rel']!r}: give a fraction of the period, 0-1")
     if cfg["max_enc_step_counts"] is None:

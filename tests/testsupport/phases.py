@@ -50,7 +50,7 @@ def run(emu, cmds: dict, n_ticks: int, chunk: int = 200) -> dict:
     assert rec.size >= n_ticks, "the board's link dropped samples"
     rec = rec[:n_ticks]
     return {"err": np.abs(rec["err_m"].astype(float)), "controller": rec["controller"].astype(int),
-            "faults": rec["faults"]}
+            "faults": rec["faults"], "e": rec["err_m"].astype(float), "u_rc": rec["u_rc_m"].astype(float)}
 
 
 def phase_map(suite, scale: float, outgoing: str, incoming: str, auto: bool, phases, seed: int = 0,
