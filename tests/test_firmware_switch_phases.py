@@ -61,11 +61,11 @@ def test_every_request_phase_hands_over_within_the_incoming_steady_error(default
 
 @pytest.mark.acceptance
 @pytest.mark.parametrize("seed", [1, pytest.param(2, marks=pytest.mark.xfail(strict=False, reason=(
-    "measured 2026-12-18 after merging main df2a15e (robust4's plug-in design: another suite): on rig seed 2 "
-    "A->F at 1.0 is over at all 10 phases, 15.0 against 12.1 + 1.3 um (1.6 um), A->E auto at 0.8 11.8 against "
-    "10.8 + 1.4, A->F at 0.8 11.4 against 10.9 + 1.4; on the suite before the merge all 50 were within (16.8 "
-    "against 15.0 + 2.0 the closest): the memory reset's first-revolution floor, docs/operator.md section 8; "
-    "a relearn window after automatic switches made it 20 of 50 (off by default, docs/camming.md)")))])
+    "measured 2026-12-18 with the shadow-learned memory (switch_shadow_rc 2, docs/operator.md section 10): on rig "
+    "seed 2 A->F at 1.0 is over at 9 of 10 phases, 14.4 against 12.1 + 1.3 um (1.0 um over; without the shadow 10 of "
+    "10, 15.0, 1.7 um over); A->F at 0.8 and A->E auto at 0.8 within (11.5 against 10.9 + 1.4 and 10.8 + 1.4). What "
+    "is left is the second revolution after the handover (index 143 of the cam, the lobe's end, where the 225 Hz "
+    "pump ripple turns sign each revolution), not the memory reset's first revolution")))])
 def test_other_rig_seeds(default_suite, seed):
     over, label, x = _map(default_suite, seed)
     assert over <= 0.0, (f"{label} requested at index {x['request']}: transient {x['transient'] * 1e6:.1f} um "
@@ -78,9 +78,10 @@ def test_the_shadow_memory_is_what_the_twin_learns_in_shadow(default_suite):
     the handover) the incoming memory learns over the warm-up's last R revolutions, each with weight
     k_relearn / k_r / R, from zero, and holds until the handover.  Its output over the first revolution
     after the handover is the Python twin's repetitive controller (generator.reference.blocks.
-    RepetitiveController, from zero) fed exactly that: the error of those ticks so weighted, then zero,
-    then the live error.  With the flag off the reset memory gives exactly zero there, and before the
-    handover the two runs are the same (the shadow acts on nothing)."""
+    RepetitiveController, from zero) fed exactly that: the error of those ticks so weighted, then zero
+    (the hold, and the first revolution after the handover, whose step the shadow took).  With the flag
+    off the reset memory gives exactly zero there, and before the handover the two runs are the same
+    (the shadow acts on nothing)."""
     from generator.codegen.fwmodel import relearn_gain
     from generator.core import wire as pr
     from generator.reference.blocks import RepetitiveController
@@ -100,18 +101,20 @@ def test_the_shadow_memory_is_what_the_twin_learns_in_shadow(default_suite):
         out[on] = (r, h)
     (r0, h0), (r1, h1) = out[0], out[revs]
     assert h0 == h1 and np.array_equal(r0["e"][:h0], r1["e"][:h1])
-    first = slice(h1, h1 + ph.N)
-    assert np.all(r0["u_rc"][first] == 0.0)               # off: the reset memory, empty for a revolution
     from generator.design.plugins import plugins_for_n
+    from generator.design.repetitive import realise
     entry = default_suite["controllers"]["F"]
     rc = RepetitiveController(plugin_designs(entry, ph.N)[0])
+    first = slice(h1, h1 + ph.N)
+    lead = realise(rc.des).g_lead                         # (the g taps read lead ticks past a revolution back)
+    assert np.all(r0["u_rc"][h0:h0 + ph.N - lead] == 0.0)  # off: the reset memory, empty for a revolution
     rc_json = plugins_for_n(entry, ph.N)["rc"]
     beta = relearn_gain(rc_json) / float(rc_json["k_r"])       # the firmware's relearn_beta of F
     e = r1["e"]
     start = req + warm - revs * ph.N
     learn = np.zeros(h1 + ph.N)
     learn[start:req + warm] = e[start:req + warm] * beta / revs   # the warm-up's last revs revolutions
-    learn[h1:] = e[h1:h1 + ph.N]                                  # then the live memory's own
+    #                                 (then zero: the hold, and the revolution after the handover learns nothing)
     twin = rc.run(learn[start:])[h1 - start:]
     got = r1["u_rc"][first]
     print(f"\nshadow memory ({revs} revolutions, weight {beta:g}/{revs}) into F: first revolution after the handover, "
