@@ -64,8 +64,8 @@ def test_every_request_phase_hands_over_within_the_incoming_steady_error(default
     "measured 2026-12-18 with the shadow-learned memory (switch_shadow_rc 2, docs/operator.md section 10): on rig "
     "seed 2 A->F at 1.0 is over at 9 of 10 phases, 14.4 against 12.1 + 1.3 um (1.0 um over; without the shadow 10 of "
     "10, 15.0, 1.7 um over); A->F at 0.8 and A->E auto at 0.8 within (11.5 against 10.9 + 1.4 and 10.8 + 1.4). What "
-    "is left is the second revolution after the handover (index 143 of the cam, the lobe's end, where the 225 Hz "
-    "pump ripple turns sign each revolution), not the memory reset's first revolution")))])
+    "is left is in the second revolution after the handover (request at index 0: 13.4 um there against the kept "
+    "12.1; first revolution 11.0 against 12.0), on the lobe where the 225 Hz pump ripple turns sign each revolution")))])
 def test_other_rig_seeds(default_suite, seed):
     over, label, x = _map(default_suite, seed)
     assert over <= 0.0, (f"{label} requested at index {x['request']}: transient {x['transient'] * 1e6:.1f} um "
