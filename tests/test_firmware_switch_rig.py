@@ -90,7 +90,8 @@ def test_switch_transients_stay_within_the_incoming_steady_error(lib, suite):
     "still above); on the emulate --serve board over rig seeds 0-5 "
     "(F->A at 1.0 and 0.8, F->C at 1.0, E->B at 0.8: 24 switches) keep stays nearer the incoming's own run in the first "
     "revolution (4.6 against 7.8 um mean |switch - kept|), so the default stays keep (docs/operator.md "
-    "section 8); issue 30"))
+    "section 8); with the shadow-learned memory (switch_shadow_rc 2, section 10) keep 46, reset 46 um rounded "
+    "(keep no longer above: it passes on this realisation); issue 30"))
 def test_default_transfer_mode_is_the_one_measured_better(lib, suite):
     """Keep or reset the repetitive memory on a switch: the default is what the rig says."""
     names = sorted(suite["controllers"])
