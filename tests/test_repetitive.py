@@ -247,3 +247,29 @@ def test_choose_robust_q_ranks_the_robustly_stable_gains():
     assert [r[0] for r in ranking] == list(plugins.K_R_CANDIDATES) and all(r[1] < 1 for r in ranking)
     des, *_ = plugins.choose_robust_q(B_CL, A_CL, D, 200, 1.0, omega, m_cl, 5e-4, rank=lambda d: (1.0, 0, 1.0))
     assert des.k_r == 0.5                          # a tie keeps the larger gain (faster learning)
+
+
+def _dipole_loop(r):
+    """T_o = z^-1 g (1 - r z^-1)(1 + 0.7 z^-1) / ((1 - (r - 2e-4) z^-1)(1 - 0.5 z^-1)), unit DC gain:
+    a slow pole-zero dipole near z = 1, as K_fb's near-cancelling pair puts one in range F's T_o."""
+    a = np.convolve([1.0, -(r - 2e-4)], [1.0, -0.5])
+    b = np.convolve([1.0, -r], [1.0, 0.7])          # -0.7: near -1, stays in B^-
+    return b * (np.sum(a) / np.sum(b)), a
+
+
+@pytest.mark.parametrize("r", [0.985, 0.989, 0.991, 0.993, 0.998])
+def test_split_cancels_a_slow_dipole_zero_on_both_sides_of_the_radius_rule(r):
+    """The split is continuous in the dipole's place: its zero is cancelled below and above
+    SPLIT_MAX_RADIUS (0.99), so M T_o at the cam's fundamental (N = 200) stays at k_r.  Before
+    SPLIT_SLOW_REAL_MAX a zero at 0.9929 (range F on the rig measured with integrator scheme 2) was
+    left in B^-: M T_o there fell to ~3e-4 k_r and the memory did not learn the cam's low harmonics."""
+    b, a = _dipole_loop(r)
+    des = rp.design(b, a, 1, 200, k_r=0.5, split=True)
+    assert des.b_plus.size == 2 and des.b_plus[1] == pytest.approx(-r)       # 1/B^+ too slow to fold
+    w1 = np.array([2 * np.pi / 200])
+    assert (des.m(w1) * des.t_o(w1))[0] == pytest.approx(0.5, abs=1e-3)
+    # the firmware's realisation (sections, float32 coefficients) is the design's M
+    real = rp.realise(des)
+    grid = np.linspace(0.0, np.pi, 1025)
+    assert np.max(np.abs(rp.realisation_error(des, real, grid, np.float32))) < 1e-4
+

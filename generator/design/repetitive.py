@@ -36,6 +36,16 @@ FOLD_MAX_TAPS = 400
 # loop would learn the cam's low harmonics a hundred times more slowly than its upper ones.  When
 # 1/B^+ does not decay within FOLD_MAX_TAPS it stays a recursion, realised as sections (realise).
 SPLIT_MAX_RADIUS = 0.99
+# Real zeros in (0, SPLIT_SLOW_REAL_MAX) are cancelled too, whatever SPLIT_MAX_RADIUS says: a slow
+# real zero of B_cl is the zero of T_o's slow pole-zero dipole (K_fb's near-cancelling pair near
+# z = 1: in a loop that tracks, T_o(1) = 1, a slow zero comes with a slow pole beside it), and its
+# inverse is a first-order recursion on that dipole.  With the radius rule alone the split flipped where that zero crossed 0.99: range
+# F's dipole zero is at 0.9877 on the default rig's FRF and at 0.9929 on the same rig measured
+# with integrator scheme 2 (a 1e-3 change of the FRF); left in B^-, M T_o at the cam's fundamental
+# fell from k_r to 2.6e-4 k_r, the memory did not learn the cam's low harmonics and F's full-scale
+# error grew from 3.8 to 15.7 um RMS (docs/calibrate.md).  1 - 1e-4 keeps float32 rounding of the
+# section's pole (6e-8) below 6e-4 of its DC gain.
+SPLIT_SLOW_REAL_MAX = 0.9999
 
 # Sharp zero-phase low-passes: 41-tap Hamming-windowed sinc (unit DC gain).  Unlike the binomial
 # family they keep |Q| within 1 % of 1 up to near their cut-off, so the cam's upper harmonics are
@@ -208,12 +218,14 @@ def fold_inverse(b_plus, tol: float = FOLD_TOL, max_taps: int = FOLD_MAX_TAPS) -
 
 
 def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0,
-           split: bool = False, max_radius: float = SPLIT_MAX_RADIUS, min_dist_minus1: float = 0.5) -> RepetitiveDesign:
+           split: bool = False, max_radius: float = SPLIT_MAX_RADIUS, min_dist_minus1: float = 0.5,
+           slow_real_max: float | None = SPLIT_SLOW_REAL_MAX) -> RepetitiveDesign:
     """Repetitive controller for T_o = z^-d B_cl / A_cl, N samples a period.
 
     split=False is the paper's choice: B_cl^- = B_cl, B_cl^+ = 1, b = (sum |b_i|)^2, M an FIR.
     split=True is the general form of eq. (17): the acceptable zeros of B_cl (inside max_radius and
-    farther than min_dist_minus1 from -1, the ZPETC criterion) go to B_cl^+ and are cancelled, and
+    farther than min_dist_minus1 from -1, the ZPETC criterion, and the slow real ones below
+    slow_real_max, see SPLIT_SLOW_REAL_MAX) go to B_cl^+ and are cancelled, and
     b = max_w |B_cl^-|^2 (Tomizuka's prototype bound), so M T_o = |B^-|^2 / b peaks at exactly 1.
     It matters when B_cl carries slow or lightly damped zeros (a controller that cancels plant
     poles puts them there): then |B_cl|^2 / (sum |b_i|)^2 is tiny where the cam's harmonics are
@@ -243,7 +255,7 @@ def design(b_cl, a_cl, d: int, n: int, q_taps=(1.0,), k_r: float = 1.0,
     b_plus = np.array([1.0])
     b_minus = b
     if split:
-        b_a, b_u = split_zeros(b, max_radius, min_dist_minus1)
+        b_a, b_u = split_zeros(b, max_radius, min_dist_minus1, slow_real_max)
         b_plus = b_a / b_a[0]                       # monic: the gain stays with B^-
         b_minus = b_u * b_a[0]
         grid = np.linspace(0.0, np.pi, 4097)
