@@ -40,7 +40,7 @@ TIERS = {
         pil rig_frf rig_margin rig_variants rpm suite report tracking_cli validate_cli campaign_run
         supervisor_app supervisor_identity supervisor_kill supervisor_live supervisor_bench bench
         firmware_instance verify_gate calibrate rig_study firmware_stop_points supervisor_operator camming
-        supervisor_master""",
+        supervisor_master rig_integrator_tracking""",
     "acceptance": """firmware_auto_ramp firmware_auto_ramp_rigs supervisor_scale_ramp supervisor_socket
         pil_supervisor demo docs_figures verdicts_rig verify_run calibrate_roundtrip continuity float32_table3
         realtime_operator""",

@@ -96,3 +96,21 @@ def test_scheme_other_than_1_or_2_is_refused(tmp_path):
     path.write_text(text)
     with pytest.raises(InputError, match=r"\[integrator\] scheme must be 1"):
         load_rig(path)
+
+
+def test_scheme2_at_the_cams_full_scale_flow_is_the_converged_solution():
+    """The full-scale cam (9.4 mm lift, 1.2 m/s at 600 r/min) as the analog loop's set-point, open
+    loop, noise off, pump ripple on: beyond the 5 mm sweeps the FRF tolerance covers, and where the
+    stiffness bound adds steps (chambers near supply or tank pressure).  Scheme 2's piston position
+    stays within 0.3 um of the 40-sub-step solution (measured 0.073 um max; scheme 1 0.008 um); a
+    1 % heavier moving mass moves it by 6.9 um, so this resolves the integrator, not only the plant."""
+    from generator.core.cam import CamReference
+    u = np.tile(np.asarray(CamReference(None, rpm=600.0, scale=1.0).samples), 6)
+    pos = {}
+    for n in (3.0, 40.0):
+        rig = Rig(load_rig().with_values(lvdt_noise_rms=0.0, **{**SCHEME2, "integrator_substeps": n}), seed=0)
+        pos[n] = rig.run(u)["position_m"]
+        if n == 3.0:
+            assert rig._r.stiff_periods > 0          # the bound did act during the cam
+    assert np.ptp(pos[40.0]) > 9e-3                  # the piston did follow the whole lift
+    assert np.max(np.abs(pos[3.0] - pos[40.0])) < 0.3e-6
