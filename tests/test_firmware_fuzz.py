@@ -1,10 +1,13 @@
 """The command decoder survives any byte stream; the firmware's C runs clean under ASan + UBSan.
 
 * libFuzzer (clang -fsanitize=fuzzer,address,undefined) on hc_fuzz.c of the generic-f32 tree for
-  FUZZ_SECONDS, starting from the committed corpus tests/fuzz_corpus/ (seed frames of every
-  command, written by `write_seeds`, plus inputs libFuzzer found new coverage with);
+  FUZZ_RUNS inputs with a fixed seed (the same inputs on every machine, however fast; it was a
+  20 s time budget, which fuzzed a slow or busy machine less), starting from the committed corpus
+  tests/fuzz_corpus/ (seed frames of every command, written by `write_seeds`, plus inputs
+  libFuzzer found new coverage with); HYDRACAM_FUZZ_RUNS=N fuzzes longer;
 * the same target under gcc -fsanitize=address,undefined, driven by hc_fuzz.c's deterministic
-  seeded mutation loop (the fallback for machines without clang; always run, briefly);
+  seeded mutation loop for GCC_FUZZ_RUNS inputs (the fallback for machines without clang; always
+  run, briefly);
 * hc_selftest.c: a closed loop of 6000 ticks with every command, a controller switch, plug-in
   toggles, garbage and corrupted frames and injected faults, built with both sanitizers, on the
   host (double) and generic-f32 (float) trees.
@@ -25,7 +28,8 @@ from generator.codegen import render as fw
 from generator.core import wire as pr
 
 CORPUS = Path(__file__).resolve().parent / "fuzz_corpus"
-FUZZ_SECONDS = int(os.environ.get("HYDRACAM_FUZZ_SECONDS", "20"))
+FUZZ_RUNS = int(os.environ.get("HYDRACAM_FUZZ_RUNS", "40000"))
+GCC_FUZZ_RUNS = 10 * FUZZ_RUNS          # the gcc driver's inputs are cheaper (no coverage feedback)
 SANITIZER_REPORT = ("ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "runtime error:", "SUMMARY: UndefinedBehavior")
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None,
@@ -117,14 +121,15 @@ def test_libfuzzer_command_decoder(trees, corpus, tmp_path):
     d = trees["generic-f32"]
     _clean(subprocess.run(["make", "-C", str(d), "hc_fuzz"], capture_output=True, text=True))
     n0 = len(list(corpus.iterdir()))
-    proc = subprocess.run([str(d / "hc_fuzz"), f"-max_total_time={FUZZ_SECONDS}", "-max_len=1024", "-timeout=10",
+    proc = subprocess.run([str(d / "hc_fuzz"), f"-runs={FUZZ_RUNS}", "-max_len=1024", "-timeout=10",
                            "-seed=1", "-print_final_stats=1", str(corpus)],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=FUZZ_SECONDS + 120)
+                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
     log = _clean(proc)
     runs = [ln for ln in log.splitlines() if ln.startswith("stat::number_of_executed_units")]
-    print(f"\nlibFuzzer: {runs[0].split(':')[-1].strip() if runs else '?'} inputs in {FUZZ_SECONDS} s, "
+    print(f"\nlibFuzzer: {runs[0].split(':')[-1].strip() if runs else '?'} inputs (-runs={FUZZ_RUNS}, -seed=1), "
           f"corpus {n0} -> {len(list(corpus.iterdir()))} files, no crash")
     assert not list(tmp_path.glob("crash-*")) and not list(tmp_path.glob("leak-*"))
+    assert runs and int(runs[0].split(":")[-1]) >= FUZZ_RUNS, "libFuzzer stopped before its runs"
 
 
 def test_gcc_sanitized_mutation_fuzz(trees, corpus):
@@ -132,10 +137,10 @@ def test_gcc_sanitized_mutation_fuzz(trees, corpus):
     d = trees["generic-f32"]
     _clean(subprocess.run(["make", "-C", str(d), "hc_fuzz_gcc"], capture_output=True, text=True))
     files = sorted(str(p) for p in corpus.iterdir())[:512]
-    log = _clean(subprocess.run([str(d / "hc_fuzz_gcc"), "6", "1", *files], capture_output=True, text=True,
+    log = _clean(subprocess.run([str(d / "hc_fuzz_gcc"), str(GCC_FUZZ_RUNS), "1", *files], capture_output=True, text=True,
                                 timeout=120))
     print("\n" + log.strip().splitlines()[-1])
-    assert "no crash" in log
+    assert f"hc_fuzz: {GCC_FUZZ_RUNS} runs from" in log and "no crash" in log
 
 
 @pytest.mark.parametrize("target", ["host", "generic-f32"])

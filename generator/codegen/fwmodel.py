@@ -8,6 +8,9 @@ Python cannot disagree on anything but rounding.
 """
 from __future__ import annotations
 
+import hashlib
+import pickle
+
 import numpy as np
 
 from generator.core import records
@@ -80,6 +83,28 @@ def relearn_gain(rc: dict) -> float:
     return max([k_r, *stable])
 
 
+_REALISED: dict[bytes, repetitive.RcRealisation] = {}
+_REALISED_MAX = 64
+
+
+def _realised(rc: dict) -> repetitive.RcRealisation:
+    """repetitive.realise of the record, memoised on the record's bytes (pickle of its keys and
+    values: a record that differs in any bit, or only in a value's type, is realised again).
+
+    The realisation and its check against the design (REALISATION_TOL on a 2049-point grid) were
+    80 ms of every firmware model, built again for each emulator case and campaign case on the same
+    suite; the result is a pure function of the record, and the record's fields are only read
+    (_rc_record copies them into lists)."""
+    key = hashlib.sha256(pickle.dumps(rc, protocol=4)).digest()
+    real = _REALISED.get(key)
+    if real is None:
+        real = repetitive.realise(repetitive.design_from_json(rc))
+        if len(_REALISED) >= _REALISED_MAX:
+            _REALISED.pop(next(iter(_REALISED)))
+        _REALISED[key] = real
+    return real
+
+
 def _rc_record(name: str, rc: dict, n_per_rev: int) -> dict:
     n = int(rc["n"])
     if n != n_per_rev:
@@ -91,7 +116,7 @@ def _rc_record(name: str, rc: dict, n_per_rev: int) -> dict:
         raise InputError(f"controller {name}: repetitive B^+ has zeros on or outside the unit circle")
     try:
         # g = M Q (the FIR part) and 1/B^+ as DF2T sections (generator.design.repetitive.realise)
-        real = repetitive.realise(repetitive.design_from_json({**rc, "b_plus": b_plus}))
+        real = _realised({**rc, "b_plus": b_plus})
     except (KeyError, TypeError) as exc:
         raise InputError(f"controller {name}: repetitive record incomplete ({exc})") from None
     except ValueError as exc:
