@@ -91,9 +91,9 @@ def test_plant_weighted_wr_is_tight_where_the_loop_has_gain():
     den = sections_to_den(2 * np.pi * np.array([50.0, 170.0, 300.0, 900.0]), [0.6, 0.07, 0.5, 0.5])
     plant = freq_response([1.0], den, W)
     band = (FREQS_HZ > 100) & (FREQS_HZ < 250)
-    for wr in (fit_wr(FREQS_HZ, m, plant=plant), fit_wr(FREQS_HZ, m)):
-        assert np.all(np.abs(freq_response(wr.num, wr.den, W)) >= m * (1 - 1e-12))
     weighted, log_gap = fit_wr(FREQS_HZ, m, plant=plant), fit_wr(FREQS_HZ, m)
+    for wr in (weighted, log_gap):
+        assert np.all(np.abs(freq_response(wr.num, wr.den, W)) >= m * (1 - 1e-12))
     # the weighted fit spends its slack at 1-10 Hz, where it costs the design nothing (on this
     # case 14 -> 7 dB at 100-250 Hz, 0.5 -> 8 dB below 10 Hz)
     low = FREQS_HZ < 10
