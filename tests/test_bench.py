@@ -12,7 +12,7 @@ EXPECTED_ROWS = {
     "command ack latency (emulator)", "pipeline: measure (6 amplitudes)", "pipeline: design A-F",
     "pipeline: table3", "campaign: cases/s per worker (1 worker)", "campaign: cases/s per worker (2 workers)",
     "rig model: scheme 2 (RK4, 3 continuous sub-steps)", "rig model: scheme 2 speed-up over scheme 1",
-    "calibrate: six-amplitude file, --free auto",
+    "calibrate: six-amplitude file, --free auto", "rig model: scheme 2 speed-up over a23f594's build",
 }
 
 

@@ -10,6 +10,9 @@ import json
 import os
 import platform
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -65,6 +68,94 @@ def bench_rig_speedup(sim_seconds: float, runs: int) -> list[dict]:
     return [{"name": "rig model: scheme 2 (RK4, 3 continuous sub-steps)", "unit": "simulated s / wall s",
              **_stats([s * r for s, r in zip(s_old, ratio)])},
             {"name": "rig model: scheme 2 speed-up over scheme 1", "unit": "x", **_stats(ratio)}]
+
+
+REFERENCE_COMMIT = "a23f594"
+"""The build issue 28's "at least 3x faster rig model" is against (main when the issue was filed)."""
+
+# The bench_rig call, as a script run by each side in its own process (its own tree and store).
+_RIG_PROBE = r"""
+import json, sys, time
+import numpy as np
+from sim.rig import Rig
+if sys.argv[1] == "scheme2":
+    from sim.rigparams import load_rig
+    rig = Rig(load_rig().with_values(integrator_scheme=2.0, integrator_substeps=3.0), seed=0)
+else:
+    rig = Rig(seed=0)
+n = int(float(sys.argv[3]) / rig.dt)
+u = 1e-3 * np.sin(2 * np.pi * 10.0 * rig.dt * np.arange(n))
+rig.reset(0)
+rig.run(u)
+best = float("inf")
+for _ in range(int(sys.argv[2])):
+    rig.reset(0)
+    t0 = time.perf_counter()
+    rig.run(u)
+    best = min(best, time.perf_counter() - t0)
+print(json.dumps({"speed": float(sys.argv[3]) / best}))
+"""
+
+
+def _probe_rig(tree: Path, cache: Path, mode: str, repeats: int, sim_seconds: float) -> float:
+    env = dict(os.environ, PYTHONPATH=str(tree), HYDRACAM_CACHE=str(cache))
+    proc = subprocess.run([sys.executable, "-c", _RIG_PROBE, mode, str(repeats), str(sim_seconds)], cwd=tree,
+                          env=env, capture_output=True, text=True, timeout=900)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the {mode} rig run in {tree} failed: "
+                           + (proc.stderr.strip().splitlines() or ["no output"])[-1])
+    return json.loads(proc.stdout.strip().splitlines()[-1])["speed"]
+
+
+def rig_speed_against(ref: str, rounds: int, repeats: int, sim_seconds: float = 10.0,
+                      progress=None) -> dict:
+    """bench_rig's call on `ref`'s build and on this tree's (scheme 1, and scheme 2), timed
+    alternately on this machine, each side in its own process: {"ref", "scheme1", "scheme2"} ->
+    per-round simulated s / wall s (best of `repeats`).  `ref` is checked out into a temporary git
+    worktree with its own store, so its C is built from its own sources.  A recorded bench from
+    another day may come from another CPU; only a reference timed here and now gives a speed-up.
+    RuntimeError (one line) without git, outside a clone, or when `ref` is not a commit of it."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--verify", ref + "^{commit}"],
+                             capture_output=True, text=True)
+    except FileNotFoundError:
+        raise RuntimeError("git not installed") from None
+    if rev.returncode != 0:
+        raise RuntimeError(f"{ref} is not a commit of {root} (a clone with its history is needed)")
+    out = {"ref": [], "scheme1": [], "scheme2": []}
+    with tempfile.TemporaryDirectory(prefix="rig-speed-") as tmp:
+        ref_tree = Path(tmp) / "ref"
+        add = subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", str(ref_tree),
+                              rev.stdout.strip()], capture_output=True, text=True)
+        if add.returncode != 0:
+            raise RuntimeError(f"git worktree add {ref}: " + (add.stderr.strip().splitlines() or ["failed"])[-1])
+        try:
+            for i in range(rounds):
+                out["ref"].append(_probe_rig(ref_tree, Path(tmp) / "ref-cache", "default", repeats, sim_seconds))
+                out["scheme1"].append(_probe_rig(root, Path(tmp) / "cache", "default", repeats, sim_seconds))
+                out["scheme2"].append(_probe_rig(root, Path(tmp) / "cache", "scheme2", repeats, sim_seconds))
+                if progress:
+                    progress(i + 1, rounds, out)
+        finally:
+            subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(ref_tree)],
+                           capture_output=True)
+            subprocess.run(["git", "-C", str(root), "worktree", "prune"], capture_output=True)
+    return out
+
+
+def bench_rig_against_reference(quick: bool) -> dict:
+    """Scheme 2's speed-up over REFERENCE_COMMIT's rig model, same machine, same call (issue 28)."""
+    name = f"rig model: scheme 2 speed-up over {REFERENCE_COMMIT}'s build"
+    if quick:
+        return {"name": name, "unit": "x", "skipped": "--quick: run `hydracam bench` for it"}
+    try:
+        r = rig_speed_against(REFERENCE_COMMIT, rounds=4, repeats=5)
+    except (RuntimeError, subprocess.TimeoutExpired) as exc:
+        return {"name": name, "unit": "x", "skipped": str(exc).splitlines()[0]}
+    ratios = [b / a for a, b in zip(r["ref"], r["scheme2"])]
+    return {"name": name, "unit": "x", "reference_speed": statistics.median(r["ref"]),
+            "scheme1_speed": statistics.median(r["scheme1"]), **_stats(ratios)}
 
 
 def bench_calibration(frf_path: Path, quick: bool) -> dict:
@@ -308,6 +399,7 @@ def run_bench(quick: bool = False, work: Path | None = None) -> dict:
     work = Path(work or "build/bench")
     rows = [bench_rig(2.0 if quick else 10.0, runs)]
     rows += bench_rig_speedup(2.0 if quick else 10.0, runs)
+    rows.append(bench_rig_against_reference(quick))
     suite_path, times = _suite_for_bench(work, quick)
     rows.append(bench_calibration(work / "frf.csv", quick))
     rows += bench_closed_loop(suite_path, runs, quick)
