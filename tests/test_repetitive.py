@@ -262,7 +262,7 @@ def test_split_cancels_a_slow_dipole_zero_on_both_sides_of_the_radius_rule(r):
     """The split is continuous in the dipole's place: its zero is cancelled below and above
     SPLIT_MAX_RADIUS (0.99), so M T_o at the cam's fundamental (N = 200) stays at k_r.  Before
     SPLIT_SLOW_REAL_MAX a zero at 0.9929 (range F on the rig measured with integrator scheme 2) was
-    left in B^-: M T_o there fell to ~3e-4 k_r and the memory did not learn the cam's low harmonics."""
+    left in B^-: M T_o there fell to 1.8e-3 k_r and the memory did not learn the cam's low harmonics."""
     b, a = _dipole_loop(r)
     des = rp.design(b, a, 1, 200, k_r=0.5, split=True)
     assert des.b_plus.size == 2 and des.b_plus[1] == pytest.approx(-r)       # 1/B^+ too slow to fold

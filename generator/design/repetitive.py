@@ -39,11 +39,12 @@ SPLIT_MAX_RADIUS = 0.99
 # Real zeros in (0, SPLIT_SLOW_REAL_MAX) are cancelled too, whatever SPLIT_MAX_RADIUS says: a slow
 # real zero of B_cl is the zero of T_o's slow pole-zero dipole (K_fb's near-cancelling pair near
 # z = 1: in a loop that tracks, T_o(1) = 1, a slow zero comes with a slow pole beside it), and its
-# inverse is a first-order recursion on that dipole.  With the radius rule alone the split flipped where that zero crossed 0.99: range
-# F's dipole zero is at 0.9877 on the default rig's FRF and at 0.9929 on the same rig measured
-# with integrator scheme 2 (a 1e-3 change of the FRF); left in B^-, M T_o at the cam's fundamental
-# fell from k_r to 2.6e-4 k_r, the memory did not learn the cam's low harmonics and F's full-scale
-# error grew from 3.8 to 15.7 um RMS (docs/calibrate.md).  1 - 1e-4 keeps float32 rounding of the
+# inverse is a first-order recursion on that dipole.  With the radius rule alone the split flipped
+# where that zero crossed 0.99: range F's dipole zero was at 0.9877 on the default rig's FRF and at
+# 0.9929 on the same rig measured with integrator scheme 2 (a 1e-3 change of the FRF; design of
+# 395ecdc); left in B^-, M T_o at the cam's fundamental fell from k_r to 1.8e-3 k_r (2nd harmonic
+# 6.9e-3, 3rd 1.5e-2), the memory did not learn the cam's low harmonics and F's full-scale error
+# grew from 3.8 to 15.7 um RMS (docs/calibrate.md).  1 - 1e-4 keeps float32 rounding of the
 # section's pole (6e-8) below 6e-4 of its DC gain.
 SPLIT_SLOW_REAL_MAX = 0.9999
 
