@@ -109,6 +109,17 @@ DEFAULT_CONFIG = {
     "relearn_switch_delay_revs": 0, # ... once this many revolutions have passed (2 lost the auto ramps' gain; docs/camming.md)
     "relearn_manual_switch": 0,     # 1: a manual switch opens the window too (measured: the phase map's A->F and F->A at
                                     # constant scale, rig seed 2, 10 -> 50 of 50 phases over; tests/test_firmware_switch_phases.py)
+    # the speed-derivative memory (docs/camming.md "A speed-aware correction"): u_rc = m0(theta) + delta m1(theta),
+    # delta = omega / omega_ref - 1 from the master-lag period against its slow mean; m1 learns from the same error
+    # with regressor delta normalised by a running mean of delta^2 (so it learns only while the speed moves; at a
+    # constant speed delta is exactly 0 and the build is the one without it, bit for bit)
+    "rc_speed": 1,                  # 1: the m1 memory (a second memory and stream: 2 HC_RC_SIZE reals of RAM)
+    "rc_speed_tau_s": 2.0,          # time constant of omega_ref and of the mean of delta^2: twice the period of the slowest
+                                    # ripple asked (1 Hz); measured +-2 % at 1/2/5 Hz: 1 s 5.07/8.81/11.45 um, 2 s 5.36/9.13/8.49
+    "rc_speed_dmin": 0.005,         # the mean of delta^2 is floored at dmin^2 (from 0 its growth scaled up what m1 had learned:
+                                    # 0.4 mm RMS at 2 Hz); 1 % and 2 % gave 9.57 and 10.16 um at 2 Hz against 9.13 (0.5 %)
+    "rc_speed_rho": 2.0,            # delta^2 / mean(delta^2) is capped at this (2: a sine's peak); m1's gain is then
+                                    # (k_relearn / k_r - 1) / rho, so k_r (1 + gain rho) <= k_relearn, robustly stable
     "auto_rc_transfer": 0,          # automatic switches reset the repetitive memory (keep: 1.4 mm after E -> D
                                     # on the scale ramp; reset: within the incoming controller's own error),
                                     # measured: tests/test_firmware_auto_ramp.py
@@ -135,6 +146,13 @@ def _derive_config(cfg: dict, model: dict) -> dict:
     for key in ("relearn_revs", "relearn_switch_revs", "relearn_switch_delay_revs"):
         if not (isinstance(cfg[key], int) and 0 <= cfg[key] <= 1000):
             raise InputError(f"{key} {cfg[key]!r}: give a whole number of revolutions, 0-1000")
+    if cfg["rc_speed"] not in (0, 1):
+        raise InputError(f"rc_speed {cfg['rc_speed']!r}: give 0 or 1")
+    for key in ("rc_speed_tau_s", "rc_speed_rho", "rc_speed_dmin"):
+        v = cfg[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise InputError(f"firmware configuration {key} must be a finite number > 0, got {v!r}")
+    cfg["rc_speed_alpha"] = min(1.0, dt / float(cfg["rc_speed_tau_s"]))
     if not 0 < cfg["relearn_speed_rel"] < 1:
         raise InputError(f"relearn_speed_rel {cfg['relearn_speed_rel']!r}: give a fraction of the period, 0-1")
     if cfg["max_enc_step_counts"] is None:

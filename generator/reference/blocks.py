@@ -73,6 +73,8 @@ class ReferenceController:
     rc: object | None = None
     ff: object | None = None
     u_limit_m: float = 0.02
+    rc1: object | None = None          # the speed-derivative memory m1 (same design as rc), with ...
+    speed: object | None = None        # ... its regressor (generator.reference.relearn.SpeedTerm)
     saturated: bool = field(default=False, init=False)
 
     @property
@@ -82,7 +84,7 @@ class ReferenceController:
 
     def reset(self) -> None:
         self.feedback.reset()
-        for plug in (self.rc, self.ff):
+        for plug in (self.rc, self.ff, self.rc1):
             if plug is not None:
                 plug.reset()
 
@@ -91,6 +93,16 @@ class ReferenceController:
         e = float(r_preview[0]) - y
         # anti-windup: while v_3m saturates, the repetitive memory replays without learning
         u_rc = self.rc.step(0.0 if self.saturated else e) if self.rc is not None else 0.0
+        if self.rc is not None and self.rc1 is not None:
+            # u_rc = m0 + delta m1 (hc_ctrl.c control_law): m1 learns e delta / mean(delta^2) with
+            # gain speed.gain, only outside a relearn window; at delta == 0 it adds nothing
+            d = self.speed.delta
+            e1 = 0.0
+            if d != 0.0 and self.speed.learning:
+                e1 = (0.0 if self.saturated else e) * self.speed.gain * d / self.speed.p
+            u1 = self.rc1.step(e1)
+            if d != 0.0:
+                u_rc += d * u1
         u = self.feedback.step(e + u_rc)
         if self.ff is not None:
             u += self.ff.step(r_preview[1:], r_now=float(r_preview[0]))

@@ -7,6 +7,8 @@ otherwise.  step() returns the factor on the learning input e: beta = k_relearn 
 estimate sets the learned period without a window (power-on learns with k_r)."""
 from __future__ import annotations
 
+import math
+
 
 class RelearnSchedule:
     def __init__(self, beta: float, revs: int, speed_rel: float, cpr: int):
@@ -18,6 +20,7 @@ class RelearnSchedule:
     def reset(self) -> None:
         self.left = 0                   # master counts still learned at k_relearn
         self.lag_learn = 0.0            # the period the memory learns at (0: no estimate yet)
+        self.speed_started = False      # this tick's step started a window on a speed change
 
     def start(self, counts: int | None = None) -> None:
         """A window of `counts` master counts (default: the speed trigger's); one in progress is
@@ -28,10 +31,51 @@ class RelearnSchedule:
         """One tick, after the master-lag block: dcount its counts, lag the period in force (the
         dead band applied), valid its estimate covered a revolution."""
         self.left = 0 if dcount >= self.left else self.left - int(dcount)
+        self.speed_started = False
         if valid:
             if self.lag_learn <= 0.0:
                 self.lag_learn = float(lag)
             elif abs(lag - self.lag_learn) > self.speed_rel * self.lag_learn:
                 self.lag_learn = float(lag)
                 self.start()
+                self.speed_started = True
         return self.beta if self.left > 0 else 1.0
+
+
+class SpeedTerm:
+    """The speed-derivative memory's regressor (hc_ctrl.c speed_term, operation for operation):
+    delta = ref / lag - 1, ref the slow mean of the period in force (alpha a tick), set to the
+    period at its first estimate and held to it through a relearn window; delta^2 capped at rho
+    times its slow mean p, which is floored at dmin^2.  At a constant speed delta is exactly 0.  gain = (k_relearn / k_r - 1)
+    / rho is m1's learning gain relative to k_r (generator.reference.blocks.ReferenceController)."""
+
+    def __init__(self, alpha: float, rho: float, beta: float, dmin: float):
+        self.alpha, self.rho = float(alpha), float(rho)
+        self.pmin = float(dmin) * float(dmin)
+        self.gain = (float(beta) - 1.0) / self.rho
+        self.reset()
+
+    def reset(self) -> None:
+        self.ref = 0.0
+        self.p = 0.0
+        self.delta = 0.0
+        self.learning = True            # False inside a relearn window (m1 neither learns nor adds)
+
+    def step(self, lag: float, valid: bool, in_window: bool) -> float:
+        d = 0.0
+        self.learning = not in_window
+        if valid:
+            if self.ref <= 0.0 or in_window:
+                self.ref = float(lag)
+                self.p = 0.0
+            else:
+                self.ref += self.alpha * (lag - self.ref)
+                d = self.ref / lag - 1.0
+                self.p += self.alpha * (d * d - self.p)
+                if self.p < self.pmin:
+                    self.p = self.pmin
+                if d * d > self.rho * self.p:
+                    cap = math.sqrt(self.rho * self.p)
+                    d = cap if d > 0.0 else -cap
+        self.delta = d
+        return d

@@ -158,7 +158,8 @@ class PyMasterRun:
         from generator.core.master import ticks_per_rev
         from generator.reference.blocks import MasterLag, RepetitiveController
         from generator.reference.controllers import plugin_designs, reference_controller
-        from generator.reference.relearn import RelearnSchedule
+        from generator.core.timebase import TICK_S
+        from generator.reference.relearn import RelearnSchedule, SpeedTerm
         from generator.design.plugins import plugins_for_n
 
         from sim.boards.emulator import DENSE_TABLE_N, MASTER_COUNTS_PER_TICK
@@ -181,6 +182,11 @@ class PyMasterRun:
             self.relearn = RelearnSchedule(relearn_gain(rc_json) / float(rc_json["k_r"]),
                                            DEFAULT_CONFIG["relearn_revs"], DEFAULT_CONFIG["relearn_speed_rel"],
                                            self.cpr)
+            if DEFAULT_CONFIG["rc_speed"]:                # the speed-derivative memory m1
+                self.ctrl.rc1 = RepetitiveController(rc_des, n_max=mb["lag_max"], interp=mb["interp"])
+                self.ctrl.speed = SpeedTerm(min(1.0, TICK_S / float(DEFAULT_CONFIG["rc_speed_tau_s"])),
+                                            DEFAULT_CONFIG["rc_speed_rho"], self.relearn.beta,
+                                            DEFAULT_CONFIG["rc_speed_dmin"])
         self.scale = float(case.scale)
         self.rig = Rig(rig_params, seed=case.seed)
         self.m = n_int
@@ -221,6 +227,11 @@ class PyMasterRun:
             if self.ctrl.rc is not None:
                 self.ctrl.rc.set_lag(lag)
                 self.ctrl.rc.learn_gain = self.relearn.step(d, lag, self.lag.valid)
+                if self.ctrl.rc1 is not None:
+                    if self.relearn.speed_started:
+                        self.ctrl.rc1.reset()
+                    self.ctrl.speed.step(lag, self.lag.valid, self.relearn.left > 0)
+                    self.ctrl.rc1.set_lag(lag)
             ph = c * nt
             prev = np.empty(p + 1)
             for i in range(p + 1):
