@@ -154,8 +154,9 @@ def test_relearn_window_opens_on_a_speed_change_not_at_constant_speed_nor_under_
     """The learning-gain schedule (hc_ctrl.c relearn_on_speed): at a constant speed of no whole
     number of ticks and under the +-2 % ripple at 5 Hz the error is bit for bit that of a build
     without the schedule (relearn_revs 0: no window, the ripple's move of the period stays below
-    the 5 % threshold); a 500 -> 600 r/min step opens the window, so the error differs (32.4 um RMS
-    over its 20 revolutions against 37.0 without)."""
+    the 5 % threshold; the speed-derivative memory m1 learns the ripple in both); a 500 -> 600 r/min
+    step opens the window, so the error differs (32.4 um RMS over its 20 revolutions against 32.7
+    without, where m1 learns through the step: 37.0 before m1)."""
     from sim.boards import emulator as em
     from sim.experiments.tracking import TrackingCase
     plain = em.batch_config_supervised
@@ -173,6 +174,46 @@ def test_relearn_window_opens_on_a_speed_change_not_at_constant_speed_nor_under_
     print(f"step 500 -> 600 r/min, RMS over 20 revolutions: {np.sqrt(np.mean(on ** 2)) * 1e6:.2f} um with the "
           f"window, {np.sqrt(np.mean(off ** 2)) * 1e6:.2f} without")
     assert not np.array_equal(on, off)
+
+
+def test_speed_term_is_exactly_zero_at_a_constant_period_and_capped_under_ripple():
+    """The speed-derivative memory's regressor (generator.reference.relearn.SpeedTerm, the twin of
+    hc_ctrl.c speed_term): a held period gives delta == 0.0 exactly (so m1 learns and adds nothing);
+    under a +-2 % ripple of the period delta follows it, within the cap delta^2 <= rho mean(delta^2);
+    a relearn window holds the reference to the period (delta 0) and stops m1's learning."""
+    from generator.reference.relearn import SpeedTerm
+    st = SpeedTerm(0.5e-3 / 2.0, 2.0, 2.0, 0.005)
+    assert st.gain == 0.5                                  # (k_relearn / k_r - 1) / rho
+    assert all(st.step(2000 / 9, True, False) == 0.0 for _ in range(5000))
+    st.reset()
+    k = np.arange(40000)
+    lag = 200.0 / (1 + 0.02 * np.sin(2 * np.pi * 2.0 * k * 0.5e-3))
+    d = np.array([st.step(x, True, False) for x in lag])
+    assert np.all(d[1:] ** 2 <= st.rho * 0.5e-3 + 1e-12) and st.p > 0.005 ** 2
+    tail = slice(20000, None)
+    assert np.corrcoef(d[tail], 200.0 / lag[tail] - 1)[0, 1] > 0.99
+    assert st.step(210.0, True, True) == 0.0 and st.ref == 210.0 and not st.learning
+
+
+def test_speed_memory_adds_nothing_at_a_constant_speed_and_learns_under_ripple(default_suite, monkeypatch):
+    """The speed-derivative memory (render.DEFAULT_CONFIG rc_speed, on): at 540 r/min (no whole
+    number of ticks) the error is bit for bit that of the build without it; under a +-2 % ripple at
+    5 Hz it is not, and over revolutions 30-40 it is far smaller (measured 14.1 against 23.5 um)."""
+    from sim.boards import emulator as em
+    from sim.experiments.tracking import TrackingCase
+    plain = em.batch_config_supervised
+
+    def run(spec, on, revs):
+        monkeypatch.setattr(em, "batch_config_supervised", lambda *a, **k: {**plain(*a, **k), "rc_speed": on})
+        r = em.MasterRun(default_suite, TrackingCase("F", 1.0), parse_master(spec))
+        e, why = r.run_revs(revs)
+        assert not why, why
+        return e
+    assert np.array_equal(run("540", 1, 20), run("540", 0, 20))
+    on, off = run("ripple:600:0.02:5", 1, 40), run("ripple:600:0.02:5", 0, 40)
+    rms = [float(np.sqrt(np.mean(x[-len(x) // 4:] ** 2)) * 1e6) for x in (on, off)]
+    print(f"ripple 5 Hz, RMS over revolutions 30-40: {rms[0]:.2f} um with m1, {rms[1]:.2f} without")
+    assert rms[0] < 0.75 * rms[1]
 
 
 def test_track_refuses_a_speed_outside_the_range(default_suite_file, capsys):
