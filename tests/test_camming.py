@@ -204,7 +204,8 @@ def test_speed_memory_adds_nothing_at_a_constant_speed_and_learns_under_ripple(d
     plain = em.batch_config_supervised
 
     def run(spec, on, revs):
-        monkeypatch.setattr(em, "batch_config_supervised", lambda *a, **k: {**plain(*a, **k), "rc_speed": on})
+        monkeypatch.setattr(em, "batch_config_supervised",
+                            lambda *a, **k: {**plain(*a, **k), "rc_speed": on, "rc_speed_quad": on})
         r = em.MasterRun(default_suite, TrackingCase("F", 1.0), parse_master(spec))
         e, why = r.run_revs(revs)
         assert not why, why

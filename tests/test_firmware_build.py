@@ -80,7 +80,7 @@ def test_compiles_without_warnings(trees, target):
 def test_cortex_m4f_links_a_minimal_image(model, tmp_path):
     size = fw.arm_size(model, tmp_path)
     print(f"\ncortex-m4f: flash {size['flash']} B, RAM {size['ram']} B (text {size['text']}, bss {size['bss']})")
-    assert size["flash"] < 32 * 1024 and size["ram"] < 16 * 1024
+    assert size["flash"] < 32 * 1024 and size["ram"] < 24 * 1024       # (tests/test_firmware_perf.py: the speed memories)
     log = subprocess.run(["make", "-C", str(tmp_path), "-B", "hc.elf"], capture_output=True, text=True)
     assert "warning" not in log.stderr.replace("-mcpu", "")
 

@@ -1,5 +1,5 @@
 """Cost of one tick: hc_step() instructions (valgrind callgrind, host build) and the Cortex-M4F
-image's flash and RAM (arm-none-eabi-size).  Budget: under 2000 instructions a tick."""
+image's flash and RAM (arm-none-eabi-size).  Budget: under 2000 instructions a tick, 32 KB flash, 24 KB RAM."""
 import shutil
 
 import pytest
@@ -24,4 +24,7 @@ def test_hc_step_instruction_count(tmp_path):
 def test_cortex_m4f_size(tmp_path):
     size = fw.arm_size(fx.make_model(), tmp_path)
     print(f"\ncortex-m4f image: flash {size['flash']} B, RAM {size['ram']} B")
-    assert size["flash"] < 32 * 1024 and size["ram"] < 16 * 1024
+    # RAM: 24 KB of the Cortex-M4F target's 128 KB (render.TARGETS ram_kb): the speed-aware
+    # correction's memories m1 and m2 (render.DEFAULT_CONFIG rc_speed, rc_speed_quad) take 4 HC_RC_SIZE
+    # reals (this model: 12932 B without them, 17564 B with them)
+    assert size["flash"] < 32 * 1024 and size["ram"] < 24 * 1024

@@ -118,8 +118,15 @@ DEFAULT_CONFIG = {
                                     # ripple asked (1 Hz); measured +-2 % at 1/2/5 Hz: 1 s 5.07/8.81/11.45 um, 2 s 5.36/9.13/8.49
     "rc_speed_dmin": 0.005,         # the mean of delta^2 is floored at dmin^2 (from 0 its growth scaled up what m1 had learned:
                                     # 0.4 mm RMS at 2 Hz); 1 % and 2 % gave 9.57 and 10.16 um at 2 Hz against 9.13 (0.5 %)
-    "rc_speed_rho": 2.0,            # delta^2 / mean(delta^2) is capped at this (2: a sine's peak); m1's gain is then
-                                    # (k_relearn / k_r - 1) / rho, so k_r (1 + gain rho) <= k_relearn, robustly stable
+    "rc_speed_quad": 1,             # 1: and the quadrature memory m2, u_rc = m0 + delta m1 + q m2, q = delta - its fast mean
+                                    # (measured +-2 % at 1/2/5 Hz, seed 0: m1 alone 5.36/9.13/8.49 um, m1 + m2 4.32/4.59/3.88; the
+                                    # residual of m1 alone at 2 Hz was 6.9 um in quadrature with delta, 5.0 in phase); 2 more memories
+    "rc_speed_tau_q_s": 0.032,      # the fast mean's time constant: 1 / (2 pi 5 Hz), so q leads delta by 79/68/45 deg at 1/2/5 Hz
+                                    # (80 ms: 4.52/4.63/8.48 um)
+    "rc_speed_qmin": 0.001,         # the mean of q^2 is floored at qmin^2 (as dmin: q is 0.2-0.7 delta at 1-5 Hz)
+    "rc_speed_rho": 2.0,            # delta^2 / mean(delta^2) (and q^2 / mean(q^2)) is capped at this (2: a sine's peak); the
+                                    # gain of m1 and m2 is then (k_relearn / k_r - 1) / (rho n), n = 1 + rc_speed_quad regressors,
+                                    # so k_r (1 + sum of gain x^2 / mean(x^2)) <= k_relearn, the design's robustly stable gain
     "auto_rc_transfer": 0,          # automatic switches reset the repetitive memory (keep: 1.4 mm after E -> D
                                     # on the scale ramp; reset: within the incoming controller's own error),
                                     # measured: tests/test_firmware_auto_ramp.py
@@ -146,13 +153,17 @@ def _derive_config(cfg: dict, model: dict) -> dict:
     for key in ("relearn_revs", "relearn_switch_revs", "relearn_switch_delay_revs"):
         if not (isinstance(cfg[key], int) and 0 <= cfg[key] <= 1000):
             raise InputError(f"{key} {cfg[key]!r}: give a whole number of revolutions, 0-1000")
-    if cfg["rc_speed"] not in (0, 1):
-        raise InputError(f"rc_speed {cfg['rc_speed']!r}: give 0 or 1")
-    for key in ("rc_speed_tau_s", "rc_speed_rho", "rc_speed_dmin"):
+    for key in ("rc_speed", "rc_speed_quad"):
+        if cfg[key] not in (0, 1):
+            raise InputError(f"{key} {cfg[key]!r}: give 0 or 1")
+    if cfg["rc_speed_quad"] and not cfg["rc_speed"]:
+        raise InputError("rc_speed_quad 1 needs rc_speed 1")
+    for key in ("rc_speed_tau_s", "rc_speed_rho", "rc_speed_dmin", "rc_speed_tau_q_s", "rc_speed_qmin"):
         v = cfg[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
             raise InputError(f"firmware configuration {key} must be a finite number > 0, got {v!r}")
     cfg["rc_speed_alpha"] = min(1.0, dt / float(cfg["rc_speed_tau_s"]))
+    cfg["rc_speed_alpha_q"] = min(1.0, dt / float(cfg["rc_speed_tau_q_s"]))
     if not 0 < cfg["relearn_speed_rel"] < 1:
         raise InputError(f"relearn_speed_rel {cfg['relearn_speed_rel']!r}: give a fraction of the period, 0-1")
     if cfg["max_enc_step_counts"] is None:

@@ -75,6 +75,7 @@ class ReferenceController:
     u_limit_m: float = 0.02
     rc1: object | None = None          # the speed-derivative memory m1 (same design as rc), with ...
     speed: object | None = None        # ... its regressor (generator.reference.relearn.SpeedTerm)
+    rc2: object | None = None          # the quadrature memory m2 (regressor speed.q)
     saturated: bool = field(default=False, init=False)
 
     @property
@@ -84,7 +85,7 @@ class ReferenceController:
 
     def reset(self) -> None:
         self.feedback.reset()
-        for plug in (self.rc, self.ff, self.rc1):
+        for plug in (self.rc, self.ff, self.rc1, self.rc2):
             if plug is not None:
                 plug.reset()
 
@@ -103,6 +104,14 @@ class ReferenceController:
             u1 = self.rc1.step(e1)
             if d != 0.0:
                 u_rc += d * u1
+            if self.rc2 is not None:
+                q = self.speed.q
+                e2 = 0.0
+                if q != 0.0 and self.speed.learning:
+                    e2 = (0.0 if self.saturated else e) * self.speed.gain * q / self.speed.p2
+                u2 = self.rc2.step(e2)
+                if q != 0.0:
+                    u_rc += q * u2
         u = self.feedback.step(e + u_rc)
         if self.ff is not None:
             u += self.ff.step(r_preview[1:], r_now=float(r_preview[0]))

@@ -46,28 +46,41 @@ class SpeedTerm:
     """The speed-derivative memory's regressor (hc_ctrl.c speed_term, operation for operation):
     delta = ref / lag - 1, ref the slow mean of the period in force (alpha a tick), set to the
     period at its first estimate and held to it through a relearn window; delta^2 capped at rho
-    times its slow mean p, which is floored at dmin^2.  At a constant speed delta is exactly 0.  gain = (k_relearn / k_r - 1)
-    / rho is m1's learning gain relative to k_r (generator.reference.blocks.ReferenceController)."""
+    times its slow mean p, which is floored at dmin^2.  With alpha_q, also the quadrature regressor
+    q = delta - its fast mean (alpha_q a tick), capped and floored alike (p2, qmin).  At a constant
+    speed delta and q are exactly 0.  gain = (k_relearn / k_r - 1) / (rho n), n the number of
+    regressors, is m1's (and m2's) learning gain relative to k_r
+    (generator.reference.blocks.ReferenceController)."""
 
-    def __init__(self, alpha: float, rho: float, beta: float, dmin: float):
+    def __init__(self, alpha: float, rho: float, beta: float, dmin: float,
+                 alpha_q: float | None = None, qmin: float = 0.0):
         self.alpha, self.rho = float(alpha), float(rho)
         self.pmin = float(dmin) * float(dmin)
-        self.gain = (float(beta) - 1.0) / self.rho
+        self.quad = alpha_q is not None     # the quadrature regressor q = delta - its fast mean (m2)
+        self.alpha_q = float(alpha_q or 0.0)
+        self.pmin_q = float(qmin) * float(qmin)
+        self.gain = (float(beta) - 1.0) / (self.rho * (2 if self.quad else 1))
         self.reset()
 
     def reset(self) -> None:
         self.ref = 0.0
         self.p = 0.0
         self.delta = 0.0
-        self.learning = True            # False inside a relearn window (m1 neither learns nor adds)
+        self.dfast = 0.0
+        self.p2 = 0.0
+        self.q = 0.0
+        self.learning = True            # False inside a relearn window (m1, m2 neither learn nor add)
 
     def step(self, lag: float, valid: bool, in_window: bool) -> float:
         d = 0.0
+        q = 0.0
         self.learning = not in_window
         if valid:
             if self.ref <= 0.0 or in_window:
                 self.ref = float(lag)
                 self.p = 0.0
+                self.dfast = 0.0
+                self.p2 = 0.0
             else:
                 self.ref += self.alpha * (lag - self.ref)
                 d = self.ref / lag - 1.0
@@ -77,5 +90,15 @@ class SpeedTerm:
                 if d * d > self.rho * self.p:
                     cap = math.sqrt(self.rho * self.p)
                     d = cap if d > 0.0 else -cap
+                if self.quad:
+                    self.dfast += self.alpha_q * (d - self.dfast)
+                    q = d - self.dfast
+                    self.p2 += self.alpha * (q * q - self.p2)
+                    if self.p2 < self.pmin_q:
+                        self.p2 = self.pmin_q
+                    if q * q > self.rho * self.p2:
+                        cap = math.sqrt(self.rho * self.p2)
+                        q = cap if q > 0.0 else -cap
+        self.q = q
         self.delta = d
         return d

@@ -184,9 +184,14 @@ class PyMasterRun:
                                            self.cpr)
             if DEFAULT_CONFIG["rc_speed"]:                # the speed-derivative memory m1
                 self.ctrl.rc1 = RepetitiveController(rc_des, n_max=mb["lag_max"], interp=mb["interp"])
+                quad = bool(DEFAULT_CONFIG["rc_speed_quad"])
                 self.ctrl.speed = SpeedTerm(min(1.0, TICK_S / float(DEFAULT_CONFIG["rc_speed_tau_s"])),
                                             DEFAULT_CONFIG["rc_speed_rho"], self.relearn.beta,
-                                            DEFAULT_CONFIG["rc_speed_dmin"])
+                                            DEFAULT_CONFIG["rc_speed_dmin"],
+                                            min(1.0, TICK_S / float(DEFAULT_CONFIG["rc_speed_tau_q_s"])) if quad else None,
+                                            DEFAULT_CONFIG["rc_speed_qmin"])
+                if quad:
+                    self.ctrl.rc2 = RepetitiveController(rc_des, n_max=mb["lag_max"], interp=mb["interp"])
         self.scale = float(case.scale)
         self.rig = Rig(rig_params, seed=case.seed)
         self.m = n_int
@@ -230,8 +235,12 @@ class PyMasterRun:
                 if self.ctrl.rc1 is not None:
                     if self.relearn.speed_started:
                         self.ctrl.rc1.reset()
+                        if self.ctrl.rc2 is not None:
+                            self.ctrl.rc2.reset()
                     self.ctrl.speed.step(lag, self.lag.valid, self.relearn.left > 0)
                     self.ctrl.rc1.set_lag(lag)
+                    if self.ctrl.rc2 is not None:
+                        self.ctrl.rc2.set_lag(lag)
             ph = c * nt
             prev = np.empty(p + 1)
             for i in range(p + 1):
