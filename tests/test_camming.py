@@ -331,17 +331,19 @@ def ripple_rms(pipeline_suite):
 @pytest.mark.acceptance
 def test_ripple_runs_bounded(ripple_rms, steady_600):
     """+-2 % master ripple at 1, 2 and 5 Hz, float32 build: the loop stays bounded (it diverged
-    within 0.12 s when 1/B^+ ran after the read); 3.3x / 4.1x / 7.4x the steady RMS measured,
-    under the 10x asserted here."""
+    within 0.12 s when 1/B^+ ran after the read); 1.16x / 1.23x / 1.04x the steady RMS measured
+    with the speed-aware correction (3.6x / 4.1x / 6.5x without), under the 10x asserted here."""
     for hz, rms in ripple_rms.items():
         assert rms <= 10 * steady_600, (hz, rms, steady_600)
 
 
 @pytest.mark.acceptance
-@pytest.mark.xfail(strict=True, reason="issue 29's ripple criterion (RMS <= 1.5x steady) is not met: "
-                   "the speed-dependent part of the learned correction at harmonics 17-19 (170-190 Hz) "
-                   "is left as ripple sidebands (docs/camming.md)")
 def test_ripple_rms_within_one_and_a_half_of_steady(ripple_rms, steady_600):
+    """Issue 29: +-2 % master ripple at 1, 2 and 5 Hz, RMS at most 1.5x the steady 600 r/min
+    figure.  Met by the speed-aware correction u_rc = m0 + delta m1 + q m2 (render.DEFAULT_CONFIG
+    rc_speed, rc_speed_quad; docs/camming.md "A speed-aware correction"): 4.32 / 4.59 / 3.88 um
+    against 3.73 (1.16x / 1.23x / 1.04x) measured; 13.41 / 15.29 / 24.28 um without it (the
+    memory periodic in angle learns the mean correction, not the part that follows the speed)."""
     assert max(ripple_rms.values()) <= 1.5 * steady_600
 
 
