@@ -196,9 +196,10 @@ def test_speed_term_is_exactly_zero_at_a_constant_period_and_capped_under_ripple
 
 
 def test_speed_memory_adds_nothing_at_a_constant_speed_and_learns_under_ripple(default_suite, monkeypatch):
-    """The speed-derivative memory (render.DEFAULT_CONFIG rc_speed, on): at 540 r/min (no whole
-    number of ticks) the error is bit for bit that of the build without it; under a +-2 % ripple at
-    5 Hz it is not, and over revolutions 30-40 it is far smaller (measured 14.1 against 23.5 um)."""
+    """The speed memories m1 and m2 (render.DEFAULT_CONFIG rc_speed, rc_speed_quad, on): at 540
+    r/min (no whole number of ticks) the error is bit for bit that of the build without them; under
+    a +-2 % ripple at 5 Hz it is not, and over revolutions 30-40 it is far smaller (measured 8.49
+    against 23.51 um)."""
     from sim.boards import emulator as em
     from sim.experiments.tracking import TrackingCase
     plain = em.batch_config_supervised
