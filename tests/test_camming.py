@@ -154,8 +154,9 @@ def test_relearn_window_opens_on_a_speed_change_not_at_constant_speed_nor_under_
     """The learning-gain schedule (hc_ctrl.c relearn_on_speed): at a constant speed of no whole
     number of ticks and under the +-2 % ripple at 5 Hz the error is bit for bit that of a build
     without the schedule (relearn_revs 0: no window, the ripple's move of the period stays below
-    the 5 % threshold); a 500 -> 600 r/min step opens the window, so the error differs (32.4 um RMS
-    over its 20 revolutions against 37.0 without)."""
+    the 5 % threshold; the speed-derivative memory m1 learns the ripple in both); a 500 -> 600 r/min
+    step opens the window, so the error differs (32.4 um RMS over its 20 revolutions against 32.7
+    without, where m1 learns through the step: 37.0 before m1)."""
     from sim.boards import emulator as em
     from sim.experiments.tracking import TrackingCase
     plain = em.batch_config_supervised
@@ -173,6 +174,48 @@ def test_relearn_window_opens_on_a_speed_change_not_at_constant_speed_nor_under_
     print(f"step 500 -> 600 r/min, RMS over 20 revolutions: {np.sqrt(np.mean(on ** 2)) * 1e6:.2f} um with the "
           f"window, {np.sqrt(np.mean(off ** 2)) * 1e6:.2f} without")
     assert not np.array_equal(on, off)
+
+
+def test_speed_term_is_exactly_zero_at_a_constant_period_and_capped_under_ripple():
+    """The speed-derivative memory's regressor (generator.reference.relearn.SpeedTerm, the twin of
+    hc_ctrl.c speed_term): a held period gives delta == 0.0 exactly (so m1 learns and adds nothing);
+    under a +-2 % ripple of the period delta follows it, within the cap delta^2 <= rho mean(delta^2);
+    a relearn window holds the reference to the period (delta 0) and stops m1's learning."""
+    from generator.reference.relearn import SpeedTerm
+    st = SpeedTerm(0.5e-3 / 2.0, 2.0, 2.0, 0.005)
+    assert st.gain == 0.5                                  # (k_relearn / k_r - 1) / rho
+    assert all(st.step(2000 / 9, True, False) == 0.0 for _ in range(5000))
+    st.reset()
+    k = np.arange(40000)
+    lag = 200.0 / (1 + 0.02 * np.sin(2 * np.pi * 2.0 * k * 0.5e-3))
+    d = np.array([st.step(x, True, False) for x in lag])
+    assert np.all(d[1:] ** 2 <= st.rho * 0.5e-3 + 1e-12) and st.p > 0.005 ** 2
+    tail = slice(20000, None)
+    assert np.corrcoef(d[tail], 200.0 / lag[tail] - 1)[0, 1] > 0.99
+    assert st.step(210.0, True, True) == 0.0 and st.ref == 210.0 and not st.learning
+
+
+def test_speed_memory_adds_nothing_at_a_constant_speed_and_learns_under_ripple(default_suite, monkeypatch):
+    """The speed memories m1 and m2 (render.DEFAULT_CONFIG rc_speed, rc_speed_quad, on): at 540
+    r/min (no whole number of ticks) the error is bit for bit that of the build without them; under
+    a +-2 % ripple at 5 Hz it is not, and over revolutions 30-40 it is far smaller (measured 8.49
+    against 23.51 um)."""
+    from sim.boards import emulator as em
+    from sim.experiments.tracking import TrackingCase
+    plain = em.batch_config_supervised
+
+    def run(spec, on, revs):
+        monkeypatch.setattr(em, "batch_config_supervised",
+                            lambda *a, **k: {**plain(*a, **k), "rc_speed": on, "rc_speed_quad": on})
+        r = em.MasterRun(default_suite, TrackingCase("F", 1.0), parse_master(spec))
+        e, why = r.run_revs(revs)
+        assert not why, why
+        return e
+    assert np.array_equal(run("540", 1, 20), run("540", 0, 20))
+    on, off = run("ripple:600:0.02:5", 1, 40), run("ripple:600:0.02:5", 0, 40)
+    rms = [float(np.sqrt(np.mean(x[-len(x) // 4:] ** 2)) * 1e6) for x in (on, off)]
+    print(f"ripple 5 Hz, RMS over revolutions 30-40: {rms[0]:.2f} um with m1, {rms[1]:.2f} without")
+    assert rms[0] < 0.75 * rms[1]
 
 
 def test_track_refuses_a_speed_outside_the_range(default_suite_file, capsys):
@@ -289,17 +332,19 @@ def ripple_rms(pipeline_suite):
 @pytest.mark.acceptance
 def test_ripple_runs_bounded(ripple_rms, steady_600):
     """+-2 % master ripple at 1, 2 and 5 Hz, float32 build: the loop stays bounded (it diverged
-    within 0.12 s when 1/B^+ ran after the read); 3.3x / 4.1x / 7.4x the steady RMS measured,
-    under the 10x asserted here."""
+    within 0.12 s when 1/B^+ ran after the read); 1.16x / 1.23x / 1.04x the steady RMS measured
+    with the speed-aware correction (3.6x / 4.1x / 6.5x without), under the 10x asserted here."""
     for hz, rms in ripple_rms.items():
         assert rms <= 10 * steady_600, (hz, rms, steady_600)
 
 
 @pytest.mark.acceptance
-@pytest.mark.xfail(strict=True, reason="issue 29's ripple criterion (RMS <= 1.5x steady) is not met: "
-                   "the speed-dependent part of the learned correction at harmonics 17-19 (170-190 Hz) "
-                   "is left as ripple sidebands (docs/camming.md)")
 def test_ripple_rms_within_one_and_a_half_of_steady(ripple_rms, steady_600):
+    """Issue 29: +-2 % master ripple at 1, 2 and 5 Hz, RMS at most 1.5x the steady 600 r/min
+    figure.  Met by the speed-aware correction u_rc = m0 + delta m1 + q m2 (render.DEFAULT_CONFIG
+    rc_speed, rc_speed_quad; docs/camming.md "A speed-aware correction"): 4.32 / 4.59 / 3.88 um
+    against 3.73 (1.16x / 1.23x / 1.04x) measured; 13.41 / 15.29 / 24.28 um without it (the
+    memory periodic in angle learns the mean correction, not the part that follows the speed)."""
     assert max(ripple_rms.values()) <= 1.5 * steady_600
 
 

@@ -73,6 +73,9 @@ class ReferenceController:
     rc: object | None = None
     ff: object | None = None
     u_limit_m: float = 0.02
+    rc1: object | None = None          # the speed-derivative memory m1 (same design as rc), with ...
+    speed: object | None = None        # ... its regressor (generator.reference.relearn.SpeedTerm)
+    rc2: object | None = None          # the quadrature memory m2 (regressor speed.q)
     saturated: bool = field(default=False, init=False)
 
     @property
@@ -82,7 +85,7 @@ class ReferenceController:
 
     def reset(self) -> None:
         self.feedback.reset()
-        for plug in (self.rc, self.ff):
+        for plug in (self.rc, self.ff, self.rc1, self.rc2):
             if plug is not None:
                 plug.reset()
 
@@ -91,6 +94,24 @@ class ReferenceController:
         e = float(r_preview[0]) - y
         # anti-windup: while v_3m saturates, the repetitive memory replays without learning
         u_rc = self.rc.step(0.0 if self.saturated else e) if self.rc is not None else 0.0
+        if self.rc is not None and self.rc1 is not None:
+            # u_rc = m0 + delta m1 (hc_ctrl.c control_law): m1 learns e delta / mean(delta^2) with
+            # gain speed.gain, only outside a relearn window; at delta == 0 it adds nothing
+            d = self.speed.delta
+            e1 = 0.0
+            if d != 0.0 and self.speed.learning:
+                e1 = (0.0 if self.saturated else e) * self.speed.gain * d / self.speed.p
+            u1 = self.rc1.step(e1)
+            if d != 0.0:
+                u_rc += d * u1
+            if self.rc2 is not None:
+                q = self.speed.q
+                e2 = 0.0
+                if q != 0.0 and self.speed.learning:
+                    e2 = (0.0 if self.saturated else e) * self.speed.gain * q / self.speed.p2
+                u2 = self.rc2.step(e2)
+                if q != 0.0:
+                    u_rc += q * u2
         u = self.feedback.step(e + u_rc)
         if self.ff is not None:
             u += self.ff.step(r_preview[1:], r_now=float(r_preview[0]))
