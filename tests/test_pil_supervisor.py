@@ -91,8 +91,9 @@ def test_supervisor_switches_the_qemu_board_sees_the_ack_and_survives_a_pulled_l
             assert await _until(pilot, lambda: st.snapshot().index.size > 200
                                 and st.snapshot(1).board.n_controllers == 3, 20.0)
             assert "LINK OK" in _text(app, "#status")
-            snap = st.snapshot()
-            assert snap.board.controller == board.names.index("F")
+            # F once the start-up switch's warm-up is done (`pil --free --controller F` sends
+            # set_controller in the first ticks; under load the 200 samples can come before it)
+            assert await _until(pilot, lambda: st.snapshot(1).board.controller == board.names.index("F"), 30.0)
             i0 = st.total_samples
             await pilot.pause(1.0)
             assert st.total_samples > i0                                  # still streaming

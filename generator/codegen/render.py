@@ -160,9 +160,11 @@ def _derive_config(cfg: dict, model: dict) -> dict:
     if not (isinstance(cfg["switch_shadow_rc"], int) and not isinstance(cfg["switch_shadow_rc"], bool)
             and 0 <= cfg["switch_shadow_rc"] <= 8):
         raise InputError(f"switch_shadow_rc {cfg['switch_shadow_rc']!r}: give a whole number of revolutions, 0 (off) to 8")
-    if cfg["switch_shadow_rc"] * _sizes(model)["rc_n"] > cfg["switch_warmup_ticks"]:
-        raise InputError(f"switch_shadow_rc {cfg['switch_shadow_rc']} revolutions ({cfg['switch_shadow_rc']} x "
-                         f"{_sizes(model)['rc_n']} ticks) do not fit the warm-up of {cfg['switch_warmup_ticks']} ticks")
+    # the revolutions of the build's own period that fit the warm-up (a build for a slow master has
+    # longer revolutions: at 250 r/min 480 ticks, so one of the 800-tick warm-up's); 0 turns it off.
+    # At run time the shadow learns over the last HC_SWITCH_SHADOW_REVS periods in force, or the
+    # whole warm-up where they do not fit (a smaller step)
+    cfg["switch_shadow_revs"] = min(cfg["switch_shadow_rc"], int(cfg["switch_warmup_ticks"]) // _sizes(model)["rc_n"])
     for key in ("rc_speed", "rc_speed_quad"):
         if cfg[key] not in (0, 1):
             raise InputError(f"{key} {cfg[key]!r}: give 0 or 1")
