@@ -72,10 +72,15 @@ DEFAULT_CONFIG = {
     "switch_record_revs": 3,        # the periodic offset: the mean of the warm-up's last 3 revolutions (one
                                     # replayed the LVDT noise and pump ripple of that revolution: issue 30,
                                     # docs/operator.md section 8)
+    "switch_record_wait": 1,        # 1: the record goes on (exponential, weight 1/3) while the switch waits for the window;
+                                    # 0: it stops at the warm-up's end (equal weights: no share of one revolution's
+                                    # pump ripple replayed; measured, not better overall: docs/operator.md section 11)
     "switch_shadow_rc": 2,          # R > 0: an incoming controller whose memory is reset at the handover learns its own
                                     # memory in shadow over the warm-up's last R revolutions (a second buffer, hc_t.sw.rc_sh):
                                     # one step at k_relearn on their mean error; 0: off (the reset memory starts empty).
                                     # Measured: docs/operator.md section 10
+    "switch_shadow_kfb": 0,         # 1: the incoming K_fb's shadow state also carries the shadow memory's output (no
+                                    # zero-state response to it at the handover; measured, no verdict changed: section 11)
     "switch_window": 1,             # 1: a warmed-up switch hands over only where the cam is quiet (handover_window);
                                     # 0: as soon as the warm-up ends (issue 30, docs/operator.md section 7)
     "switch_window_accel": 0.01,    # quiet: |r''| at most this fraction of the cam's peak |r''| ...
@@ -160,6 +165,10 @@ def _derive_config(cfg: dict, model: dict) -> dict:
     if not (isinstance(cfg["switch_shadow_rc"], int) and not isinstance(cfg["switch_shadow_rc"], bool)
             and 0 <= cfg["switch_shadow_rc"] <= 8):
         raise InputError(f"switch_shadow_rc {cfg['switch_shadow_rc']!r}: give a whole number of revolutions, 0 (off) to 8")
+    if cfg["switch_record_wait"] not in (0, 1):
+        raise InputError(f"switch_record_wait {cfg['switch_record_wait']!r}: give 0 or 1")
+    if cfg["switch_shadow_kfb"] not in (0, 1):
+        raise InputError(f"switch_shadow_kfb {cfg['switch_shadow_kfb']!r}: give 0 or 1")
     # the revolutions of the build's own period that fit the warm-up (a build for a slow master has
     # longer revolutions: at 250 r/min 480 ticks, so one of the 800-tick warm-up's); 0 turns it off.
     # At run time the shadow learns over the last HC_SWITCH_SHADOW_REVS periods in force, or the
