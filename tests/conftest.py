@@ -26,7 +26,13 @@ HYDRACAM_FRF_PERTURB=SEED runs the whole session on that FRF times (1 + 1e-9 n),
 """
 import os
 
-import pytest
+# One BLAS thread per process, set before any test module imports numpy (generator/__init__.py and
+# sim/__init__.py set the same, but a test module that imports numpy first had OpenBLAS start its
+# second thread already: test processes then ran threaded BLAS that the CLI never runs)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import pytest  # noqa: E402
 
 TIER_NAMES = ("unit", "integration", "acceptance")
 TIERS = {

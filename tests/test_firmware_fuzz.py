@@ -29,7 +29,8 @@ from generator.core import wire as pr
 
 CORPUS = Path(__file__).resolve().parent / "fuzz_corpus"
 FUZZ_RUNS = int(os.environ.get("HYDRACAM_FUZZ_RUNS", "40000"))
-GCC_FUZZ_RUNS = 10 * FUZZ_RUNS          # the gcc driver's inputs are cheaper (no coverage feedback)
+GCC_FUZZ_RUNS = 2 * FUZZ_RUNS           # the gcc driver's inputs are cheaper (no coverage feedback);
+# 10x took 14 s of CPU in `make check` where clang fuzzes too (docs/store-and-tests.md)
 SANITIZER_REPORT = ("ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "runtime error:", "SUMMARY: UndefinedBehavior")
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None,

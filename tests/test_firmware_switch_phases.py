@@ -53,6 +53,7 @@ def _map(suite, seed):
     return max(worst, key=lambda w: w[0])
 
 
+@pytest.mark.acceptance     # issue 30's switching criterion (make test, not make check)
 def test_every_request_phase_hands_over_within_the_incoming_steady_error(default_suite):
     over, label, x = _map(default_suite, 0)
     assert over <= 0.0, (f"{label} requested at index {x['request']}: transient {x['transient'] * 1e6:.1f} um "

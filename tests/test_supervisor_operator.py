@@ -249,6 +249,7 @@ def _qemu_missing() -> str | None:
     return pil.missing_tools()
 
 
+@pytest.mark.acceptance     # issue 30's "Done when" for a free-running PIL board (make test, not make check)
 @pytest.mark.skipif(_qemu_missing() is not None, reason=f"the QEMU board cannot run here: {_qemu_missing()}")
 def test_a_supervised_pil_free_board_shows_its_own_clock_and_the_cycles(default_suite_file, tmp_path):
     """issue 30 item 3 on the real thing: `hydracam pil --free` (the cortex-m4f-qemu image

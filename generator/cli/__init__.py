@@ -36,12 +36,26 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_of(argv: list[str]) -> str | None:
+    """The subcommand argv names (its first word that is not an option), or None."""
+    for word in argv:
+        if word == "--":
+            return None
+        if not word.startswith("-"):
+            return word
+    return None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every stage, or of the one named `only` (the stage's module name is its
+    subcommand: a run imports the module it runs and no other, so `hydracam emulate --serve`
+    does not import the design stack's scipy.signal and python-control, 1.8 s of CPU)."""
     parser = _Parser(prog="hydracam",
                      description="Robust performance control of an electrohydraulic cam actuator: "
                                  "measure, design, generate firmware, emulate, supervise.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for spec in STAGES:
+    specs = [s for s in STAGES if s.split(":")[0].rsplit(".", 1)[-1] == only] or STAGES
+    for spec in specs:
         module, func = spec.split(":")
         try:
             getattr(importlib.import_module(module), func)(sub)
@@ -65,7 +79,8 @@ def _unavailable(sub, module: str, exc: ImportError) -> None:
 def main(argv: list[str] | None = None) -> int:
     from generator.core.errors import InputError, NumericalError
 
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command_of(argv))
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()

@@ -140,8 +140,11 @@ def _module_file(name: str) -> Path | None:
     return None
 
 
-def _imports(name: str, path: Path) -> set[str]:
-    """Project modules a module imports anywhere in its body (lazy imports in functions too)."""
+@functools.lru_cache(maxsize=None)
+def _imports(name: str, path: Path) -> frozenset[str]:
+    """Project modules a module imports anywhere in its body (lazy imports in functions too);
+    parsed once per process, as source_digest is computed once (each closure reparsed the files it
+    shares with the others: 290 parses, 2.7 s of CPU, in one `make check` worker)."""
     tree = ast.parse(path.read_bytes(), str(path))
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     out: set[str] = set()
@@ -162,7 +165,7 @@ def _imports(name: str, path: Path) -> set[str]:
             parts = mod.split(".")
             for i in range(1, len(parts) + 1):                       # the packages on the way too
                 found.add(".".join(parts[:i]))
-    return {m for m in found if _module_file(m) is not None}
+    return frozenset(m for m in found if _module_file(m) is not None)
 
 
 @functools.lru_cache(maxsize=None)
