@@ -27,19 +27,26 @@ def _stats(values: list[float]) -> dict:
     return {"median": statistics.median(values), "min": min(values), "max": max(values), "runs": len(values)}
 
 
+def _rig_drive(dt: float, sim_seconds: float) -> np.ndarray:
+    """The rig rows' input: a 1 mm, 10 Hz valve command for sim_seconds (_RIG_PROBE repeats it)."""
+    return 1e-3 * np.sin(2 * np.pi * 10.0 * dt * np.arange(int(sim_seconds / dt)))
+
+
+def _timed_run(rig, u: np.ndarray) -> float:
+    """Wall seconds of one run of u from the rig's reset state."""
+    rig.reset(0)
+    t0 = time.perf_counter()
+    rig.run(u)
+    return time.perf_counter() - t0
+
+
 def bench_rig(sim_seconds: float, runs: int) -> dict:
     """Open-loop rig model: simulated seconds per wall second on one core."""
     from sim.rig import Rig
 
     rig = Rig(seed=0)
-    n = int(sim_seconds / rig.dt)
-    u = 1e-3 * np.sin(2 * np.pi * 10.0 * rig.dt * np.arange(n))
-    speeds = []
-    for _ in range(runs):
-        rig.reset(0)
-        t0 = time.perf_counter()
-        rig.run(u)
-        speeds.append(sim_seconds / (time.perf_counter() - t0))
+    u = _rig_drive(rig.dt, sim_seconds)
+    speeds = [sim_seconds / _timed_run(rig, u) for _ in range(runs)]
     return {"name": "rig model", "unit": "simulated s / wall s", **_stats(speeds)}
 
 
@@ -53,16 +60,10 @@ def bench_rig_speedup(sim_seconds: float, runs: int) -> list[dict]:
 
     new = Rig(load_rig().with_values(integrator_scheme=2.0, integrator_substeps=3.0), seed=0)
     old = Rig(load_rig().with_values(integrator_scheme=1.0, integrator_substeps=10.0), seed=0)
-    n = int(sim_seconds / new.dt)
-    u = 1e-3 * np.sin(2 * np.pi * 10.0 * new.dt * np.arange(n))
+    u = _rig_drive(new.dt, sim_seconds)
     s_old, ratio = [], []
     for _ in range(runs):
-        t = []
-        for rig in (old, new):
-            rig.reset(0)
-            t0 = time.perf_counter()
-            rig.run(u)
-            t.append(time.perf_counter() - t0)
+        t = [_timed_run(rig, u) for rig in (old, new)]
         s_old.append(sim_seconds / t[0])
         ratio.append(t[0] / t[1])
     return [{"name": "rig model: scheme 2 (RK4, 3 continuous sub-steps)", "unit": "simulated s / wall s",
@@ -73,7 +74,8 @@ def bench_rig_speedup(sim_seconds: float, runs: int) -> list[dict]:
 REFERENCE_COMMIT = "a23f594"
 """The build issue 28's "at least 3x faster rig model" is against (main when the issue was filed)."""
 
-# The bench_rig call, as a script run by each side in its own process (its own tree and store).
+# The bench_rig call, as a script run by each side in its own process (its own tree and store);
+# self-contained, as the reference tree has none of this module's helpers.
 _RIG_PROBE = r"""
 import json, sys, time
 import numpy as np

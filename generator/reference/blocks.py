@@ -95,23 +95,17 @@ class ReferenceController:
         # anti-windup: while v_3m saturates, the repetitive memory replays without learning
         u_rc = self.rc.step(0.0 if self.saturated else e) if self.rc is not None else 0.0
         if self.rc is not None and self.rc1 is not None:
-            # u_rc = m0 + delta m1 (hc_ctrl.c control_law): m1 learns e delta / mean(delta^2) with
-            # gain speed.gain, only outside a relearn window; at delta == 0 it adds nothing
-            d = self.speed.delta
-            e1 = 0.0
-            if d != 0.0 and self.speed.learning:
-                e1 = (0.0 if self.saturated else e) * self.speed.gain * d / self.speed.p
-            u1 = self.rc1.step(e1)
-            if d != 0.0:
-                u_rc += d * u1
-            if self.rc2 is not None:
-                q = self.speed.q
-                e2 = 0.0
-                if q != 0.0 and self.speed.learning:
-                    e2 = (0.0 if self.saturated else e) * self.speed.gain * q / self.speed.p2
-                u2 = self.rc2.step(e2)
-                if q != 0.0:
-                    u_rc += q * u2
+            # u_rc = m0 + delta m1 + q m2 (hc_ctrl.c control_law, in its order): m_x learns
+            # e x / mean(x^2) with gain speed.gain, only outside a relearn window; at x == 0 it
+            # learns nothing and adds nothing (not even a +0.0, which would flip a -0.0 u_rc)
+            e_learn = 0.0 if self.saturated else e
+            sp = self.speed
+            for mem, x, p in ((self.rc1, sp.delta, sp.p), (self.rc2, sp.q, sp.p2)):
+                if mem is None:
+                    continue
+                u_x = mem.step(e_learn * sp.gain * x / p if x != 0.0 and sp.learning else 0.0)
+                if x != 0.0:
+                    u_rc += x * u_x
         u = self.feedback.step(e + u_rc)
         if self.ff is not None:
             u += self.ff.step(r_preview[1:], r_now=float(r_preview[0]))
