@@ -66,7 +66,12 @@ def test_every_request_phase_hands_over_within_the_incoming_steady_error(default
     "seed 2 A->F at 1.0 is over at 9 of 10 phases, 14.4 against 12.1 + 1.3 um (1.0 um over; without the shadow 10 of "
     "10, 15.0, 1.7 um over); A->F at 0.8 and A->E auto at 0.8 within (11.5 against 10.9 + 1.4 and 10.8 + 1.4). What "
     "is left is in the second revolution after the handover (request at index 0: 13.4 um there against the kept "
-    "12.1; first revolution 11.0 against 12.0), on the lobe where the 225 Hz pump ripple turns sign each revolution")))])
+    "12.1; first revolution 11.0 against 12.0). Section 11: it is the rig's disturbances, not the transfer: with "
+    "the LVDT noise and the pump ripple off every switched revolution is 0.5 um below the kept run's (rig seeds "
+    "0-9); with them, the offset record's newest revolution (weight 1/3 while the switch waits) replays a share of "
+    "that revolution's 22.5-cycle ripple (ripple alone: revolution 1 -1.0, revolution 2 +1.0 um against kept), "
+    "and the noise alone gives revolution 2 +2.2 um; stopping the record at the warm-up's end "
+    "(switch_record_wait 0) evens revolutions 1 and 2 but leaves seed 2 at 14.4 um and seed 1 worse (16.4 against 15.8)")))])
 def test_other_rig_seeds(default_suite, seed):
     over, label, x = _map(default_suite, seed)
     assert over <= 0.0, (f"{label} requested at index {x['request']}: transient {x['transient'] * 1e6:.1f} um "
@@ -122,3 +127,33 @@ def test_the_shadow_memory_is_what_the_twin_learns_in_shadow(default_suite):
           f"|u_rc| up to {np.abs(got).max() * 1e6:.2f} um; twin difference {np.abs(got - twin).max() * 1e6:.5f} um")
     assert np.abs(got).max() > 0.1e-6                    # it holds learned revolutions ...
     assert np.abs(got - twin).max() <= 1e-3 * np.abs(twin).max()   # ... the ones the twin learns (float32 telemetry)
+
+
+def test_the_study_flags_act_only_from_the_handover(default_suite):
+    """switch_record_wait 0 (the periodic offset's record stops at the warm-up's end instead of going on
+    while the switch waits for the window) and switch_shadow_kfb 1 (the incoming K_fb's shadow state also
+    carries the shadow memory's output), docs/operator.md section 11: both change only what the handover
+    takes over, so the run is bit for bit the default's up to the handover, hands over at the same tick,
+    and differs after it; a value other than 0 or 1 is refused."""
+    from generator.core import wire as pr
+    from generator.core.errors import InputError
+
+    names = list(ph.CONTROLLERS)
+    req, warm = 10 * ph.N, fw.DEFAULT_CONFIG["switch_warmup_ticks"]
+    cmds = {0: pr.encode_set_controller(0xF0, names.index("A")),
+            req: pr.encode_set_controller(0xF2, names.index("F"))}
+    n_ticks = req + warm + 3 * ph.N
+    runs = []
+    for cfg in (None, {"switch_record_wait": 0, "switch_shadow_kfb": 1}):
+        r = ph.run(ph.board(default_suite, 0, cfg), cmds, n_ticks)
+        h = int(np.flatnonzero(r["controller"] == names.index("F"))[0])
+        assert not r["faults"].any() and h % ph.N in (181, 182) and h >= req + warm
+        runs.append((r, h))
+    (r0, h0), (r1, h1) = runs
+    assert h0 == h1 and np.array_equal(r0["e"][:h0], r1["e"][:h1])
+    after = np.abs(r1["e"][h1:] - r0["e"][h0:])
+    print(f"\nstudy flags on: identical for {h0} ticks, then up to {after.max() * 1e6:.2f} um apart")
+    assert after.max() > 0.0
+    for key in ("switch_record_wait", "switch_shadow_kfb"):
+        with pytest.raises(InputError, match=key):
+            ph.board(default_suite, 0, {key: 2})
