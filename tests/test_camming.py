@@ -315,37 +315,60 @@ def steady_600(pipeline_suite):
     return row["long"]["rms_um_mean"]
 
 
+RIPPLE_SEEDS = (0, 1, 2)                    # rig noise seeds of the ripple criterion
+RIPPLE_SETTLE = 200                         # revolutions before the 50 recorded: the speed memories' first-sideband
+                                            # residual reaches its floor by about 160 (tools/ripple_spectrum.py);
+                                            # the steady-state rule stopped anywhere from 25 to 300 on that tail
+
+
+@pytest.fixture(scope="module")
+def steady_600_seeds(pipeline_suite, steady_600):
+    """Each ripple seed's own steady 600 r/min figure (the sweep's cell for that rig noise seed)."""
+    from sim.experiments.camming import speed_sweep
+    out = {0: steady_600}
+    for s in RIPPLE_SEEDS[1:]:
+        (row,) = speed_sweep(pipeline_suite[1], (600,), (1.0,), engine="c-f32", seed=s, show_progress=False)
+        out[s] = row["long"]["rms_um_mean"]
+    return out
+
+
 @pytest.fixture(scope="module")
 def ripple_rms(pipeline_suite):
+    """{(seed, hz): 50-revolution mean RMS um} after RIPPLE_SETTLE revolutions of the ripple."""
     from sim.boards.emulator import run_master_case_c
     from sim.experiments.tracking import TrackingCase
     out = {}
-    for hz in (1, 2, 5):
-        res = run_master_case_c(pipeline_suite[0], TrackingCase("F", 1.0, long_cycles=LONG),
-                                parse_master(f"ripple:600:0.02:{hz}"), target=F32)
-        assert not res["unstable"], (hz, res["reason"])
-        out[hz] = res["long"]["rms_um_mean"]
-    print({hz: round(v, 2) for hz, v in out.items()})
+    for seed in RIPPLE_SEEDS:
+        for hz in (1, 2, 5):
+            res = run_master_case_c(pipeline_suite[0], TrackingCase("F", 1.0, long_cycles=LONG, seed=seed,
+                                                                    settle_cycles=RIPPLE_SETTLE),
+                                    parse_master(f"ripple:600:0.02:{hz}"), target=F32)
+            assert not res["unstable"], (seed, hz, res["reason"])
+            out[seed, hz] = res["long"]["rms_um_mean"]
+    print({k: round(v, 3) for k, v in out.items()})
     return out
 
 
 @pytest.mark.acceptance
-def test_ripple_runs_bounded(ripple_rms, steady_600):
+def test_ripple_runs_bounded(ripple_rms, steady_600_seeds):
     """+-2 % master ripple at 1, 2 and 5 Hz, float32 build: the loop stays bounded (it diverged
-    within 0.12 s when 1/B^+ ran after the read); 1.16x / 1.23x / 1.04x the steady RMS measured
-    with the speed-aware correction (3.6x / 4.1x / 6.5x without), under the 10x asserted here."""
-    for hz, rms in ripple_rms.items():
-        assert rms <= 10 * steady_600, (hz, rms, steady_600)
+    within 0.12 s when 1/B^+ ran after the read); 0.9-1.4x the steady RMS measured with the
+    speed-aware correction (3.6x / 4.1x / 6.5x without), under the 10x asserted here."""
+    for (seed, hz), rms in ripple_rms.items():
+        assert rms <= 10 * steady_600_seeds[seed], (seed, hz, rms, steady_600_seeds[seed])
 
 
 @pytest.mark.acceptance
-def test_ripple_rms_within_one_and_a_half_of_steady(ripple_rms, steady_600):
+def test_ripple_rms_within_one_and_a_half_of_steady(ripple_rms, steady_600_seeds):
     """Issue 29: +-2 % master ripple at 1, 2 and 5 Hz, RMS at most 1.5x the steady 600 r/min
-    figure.  Met by the speed-aware correction u_rc = m0 + delta m1 + q m2 (render.DEFAULT_CONFIG
-    rc_speed, rc_speed_quad; docs/camming.md "A speed-aware correction"): 4.32 / 4.59 / 3.88 um
-    against 3.73 (1.16x / 1.23x / 1.04x) measured; 13.41 / 15.29 / 24.28 um without it (the
-    memory periodic in angle learns the mean correction, not the part that follows the speed)."""
-    assert max(ripple_rms.values()) <= 1.5 * steady_600
+    figure, on rig noise seeds 0, 1 and 2, after the speed memories have learned (RIPPLE_SETTLE).
+    Met by the speed-aware correction u_rc = m0 + delta m1 + q m2 (render.DEFAULT_CONFIG rc_speed,
+    rc_speed_quad; docs/camming.md "A speed-aware correction"): worst 1.38x (seed 1, 2 Hz)
+    measured; 3.6x / 4.1x / 6.5x without it (the memory periodic in angle learns the mean
+    correction, not the part that follows the speed)."""
+    ratios = {k: v / steady_600_seeds[k[0]] for k, v in ripple_rms.items()}
+    print({k: round(v, 3) for k, v in ratios.items()})
+    assert max(ratios.values()) <= 1.5, ratios
 
 
 @pytest.fixture(scope="module")

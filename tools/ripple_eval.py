@@ -33,6 +33,9 @@ def main(argv=None) -> int:
     ap.add_argument("suite")
     ap.add_argument("--seed", type=int, default=0, help="rig noise seed")
     ap.add_argument("--rig", help="rig TOML (default: the embedded default rig)")
+    ap.add_argument("--settle", type=int, default=None,
+                    help="settle this many revolutions before the 50 recorded (default: the steady-state rule, "
+                         "sim.steady, which under ripple can stop on the speed memories' learning tail)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="firmware configuration override (generator.codegen.render.DEFAULT_CONFIG key)")
     ap.add_argument("--master", action="append", default=[], help="master profiles (default: ripple 1, 2, 5 Hz)")
@@ -56,7 +59,7 @@ def main(argv=None) -> int:
     specs = a.master or [f"ripple:600:0.02:{hz}" for hz in (1, 2, 5)]
     steady = None
     for spec in ["600", *specs]:
-        r = em.run_master_case_c(suite, TrackingCase("F", 1.0, long_cycles=50, seed=a.seed), parse_master(spec), rig,
+        r = em.run_master_case_c(suite, TrackingCase("F", 1.0, long_cycles=50, seed=a.seed, settle_cycles=a.settle), parse_master(spec), rig,
                                  target="generic-f32")
         if r["reason"]:
             print(f"{spec}: {r['reason']}", flush=True)

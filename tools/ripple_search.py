@@ -58,14 +58,14 @@ def sample(space: dict, n: int, seed: int) -> list[dict]:
     return out
 
 
-def cell(suite, rig, seed: int, spec: str, over: dict) -> dict:
+def cell(suite, rig, seed: int, spec: str, over: dict, settle: int | None = None) -> dict:
     from generator.core.master import parse_master
     from sim.boards import emulator as em
     from sim.experiments.tracking import TrackingCase
     plain = em.batch_config_supervised
     em.batch_config_supervised = lambda *x, **k: {**plain(*x, **k), **over}
     try:
-        r = em.run_master_case_c(suite, TrackingCase("F", 1.0, long_cycles=50, seed=seed), parse_master(spec), rig,
+        r = em.run_master_case_c(suite, TrackingCase("F", 1.0, long_cycles=50, seed=seed, settle_cycles=settle), parse_master(spec), rig,
                                  target="generic-f32")
     finally:
         em.batch_config_supervised = plain
@@ -107,6 +107,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rpm", type=float, default=600.0)
     ap.add_argument("--amp", type=float, default=0.02, help="ripple amplitude, a fraction of the speed")
     ap.add_argument("--rig", help="rig TOML (default: the embedded default rig)")
+    ap.add_argument("--settle", type=int, default=None,
+                    help="settle this many revolutions before the 50 recorded (default: the steady-state rule, "
+                         "sim.steady, which under ripple can stop on the speed memories' learning tail)")
     ap.add_argument("--fix", action="append", default=[], metavar="KEY=VALUE",
                     help="a DEFAULT_CONFIG override held fixed for every point")
     ap.add_argument("--space", action="append", default=[], metavar="KEY=LO:HI",
@@ -149,7 +152,7 @@ def main(argv=None) -> int:
     specs = [f"ripple:{a.rpm:g}:{a.amp:g}:{hz:g}" for hz in a.hz]
     steady = {}
     for s in a.seeds:
-        r = em.run_master_case_c(suite, TrackingCase("F", 1.0, long_cycles=50, seed=s),
+        r = em.run_master_case_c(suite, TrackingCase("F", 1.0, long_cycles=50, seed=s, settle_cycles=a.settle),
                                  parse_master(f"{a.rpm:g}"),
                                  rig, target="generic-f32")
         if r["reason"]:
@@ -167,11 +170,11 @@ def main(argv=None) -> int:
             cells = {}
             for s in a.seeds:
                 for spec in specs:
-                    c = cell(suite, rig, s, spec, over)
+                    c = cell(suite, rig, s, spec, over, a.settle)
                     c["ratio"] = c["rms_um"] / steady[s]
                     cells[f"s{s}@{spec.rsplit(':', 1)[1]}Hz"] = c
             row = {"over": over, "cells": cells, "score": max(c["ratio"] for c in cells.values()),
-                   "steady_um": steady, "rpm": a.rpm, "rig": a.rig or "default"}
+                   "steady_um": steady, "rpm": a.rpm, "rig": a.rig or "default", "settle": a.settle}
             fh.write(json.dumps(row, sort_keys=True) + "\n")
             fh.flush()
             rows.append(row)

@@ -78,6 +78,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rig")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--lines", type=int, default=8)
+    ap.add_argument("--fr", type=float, help="with a constant --master: the ripple frequency whose grid to use")
     ap.add_argument("--band", type=float, nargs=2, default=None, metavar=("LO", "HI"),
                     help="also the RMS of each class within LO-HI Hz")
     a = ap.parse_args(argv)
@@ -95,9 +96,12 @@ def main(argv=None) -> int:
         over[key] = _value(val)
     prof = parse_master(a.master)
     parts = a.master.split(":")
-    if parts[0] != "ripple":
-        raise SystemExit("ripple_spectrum: --master must be a ripple:R:FRAC:HZ")
-    rpm, fr = float(parts[1]), float(parts[3])
+    if parts[0] == "ripple":
+        rpm, fr = float(parts[1]), float(parts[3])
+    elif len(parts) == 1 and a.fr:
+        rpm, fr = float(parts[0]), a.fr             # a constant speed, split on the grid of a ripple at --fr
+    else:
+        raise SystemExit("ripple_spectrum: --master must be a ripple:R:FRAC:HZ (or a constant R/MIN with --fr HZ)")
     f0 = rpm / 60.0
     plain = em.batch_config_supervised
     em.batch_config_supervised = lambda *x, **k: {**plain(*x, **k), **over}
