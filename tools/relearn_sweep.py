@@ -19,17 +19,18 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def ramp(suite: dict, seed: int, revs: int, rel: float) -> list[float]:
+def ramp(suite: dict, seed: int, revs: int, rel: float, after: int = 0, over: dict | None = None) -> list[float]:
     from generator.core.master import parse_master
     from sim.boards import emulator as em
     from sim.experiments.camming import RAMP, RAMP_REVS, TARGETS
     from sim.experiments.tracking import TrackingCase
     plain = em.batch_config_supervised
-    em.batch_config_supervised = lambda *a, **k: {**plain(*a, **k), "relearn_revs": revs, "relearn_speed_rel": rel}
+    em.batch_config_supervised = lambda *a, **k: {**plain(*a, **k), "relearn_revs": revs, "relearn_speed_rel": rel,
+                                                       **(over or {})}
     try:
         run = em.MasterRun(suite, TrackingCase("F", 1.0, seed=seed), parse_master(RAMP), target=TARGETS["c-f32"])
         out = []
-        for _ in range(int(sum(RAMP_REVS))):
+        for _ in range(int(sum(RAMP_REVS[:2])) + max(int(RAMP_REVS[2]), after)):
             e, why = run.run_revs(1)
             if why:
                 raise SystemExit(f"revs {revs}, rel {rel:g}, seed {seed}: {why}")
@@ -49,7 +50,19 @@ def main(argv=None) -> int:
     ap.add_argument("--revs", type=int, nargs="+", default=[20])
     ap.add_argument("--rel", type=float, nargs="+", default=[0.05])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--after", type=int, default=0,
+                    help="run this many revolutions after the ramp (default the report's 25) and print the mean RMS "
+                         "of each 5-revolution block after it over the steady mean")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="another firmware configuration override (a render.DEFAULT_CONFIG key), e.g. rc_speed=0")
     a = ap.parse_args(argv)
+    from generator.codegen.render import DEFAULT_CONFIG
+    over = {}
+    for kv in a.set:
+        key, _, val = kv.partition("=")
+        if key not in DEFAULT_CONFIG or not val:
+            raise SystemExit(f"relearn_sweep: --set {kv!r}: give KEY=VALUE with a DEFAULT_CONFIG key")
+        over[key] = float(val) if "." in val or "e" in val.lower() else int(val)
     suite = load_suite(a.suite)
     prof = parse_master(RAMP)
     start = float(prof.rev(np.array([prof.t0_s]))[0])
@@ -61,10 +74,15 @@ def main(argv=None) -> int:
     for revs in a.revs:
         for rel in a.rel:
             for s in a.seeds:
-                doc = {"rms_um": ramp(suite, s, revs, rel), "ramp_start_rev": start, "ramp_end_rev": end}
+                doc = {"rms_um": ramp(suite, s, revs, rel, a.after, over), "ramp_start_rev": start, "ramp_end_rev": end}
                 r = ramp_settling(doc, steady[s])
                 print(f"| {revs} | {rel:g} | {s} | {steady[s]:.3f} | {r['through_max_rms_um']:.2f} | "
                       f"{r['ratio_to_steady']:.3f} |", flush=True)
+                if a.after:
+                    blocks = [ramp_settling(doc, steady[s], after=(b, b + 5))["ratio_to_steady"]
+                              for b in range(0, a.after - 4, 5)]
+                    print("  blocks of 5 revolutions after the ramp (ratio to steady): "
+                          + " ".join(f"{b * 5}-{b * 5 + 5}: {x:.3f}" for b, x in enumerate(blocks)), flush=True)
     return 0
 
 
