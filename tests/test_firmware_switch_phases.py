@@ -131,9 +131,10 @@ def test_the_shadow_memory_is_what_the_twin_learns_in_shadow(default_suite):
 
 def test_the_study_flags_act_only_from_the_handover(default_suite):
     """switch_record_wait 0 (the periodic offset's record stops at the warm-up's end instead of going on
-    while the switch waits for the window) and switch_shadow_kfb 1 (the incoming K_fb's shadow state also
-    carries the shadow memory's output), docs/operator.md section 11: both change only what the handover
-    takes over, so the run is bit for bit the default's up to the handover, hands over at the same tick,
+    while the switch waits for the window), switch_shadow_kfb 1 (the incoming K_fb's shadow state also
+    carries the shadow memory's output) and switch_shadow_skip 0 (the adopted memory learns from the
+    handover on), docs/operator.md section 11: each changes only what the handover takes over or what
+    follows it, so the run is bit for bit the default's up to the handover, hands over at the same tick,
     and differs after it; a value other than 0 or 1 is refused."""
     from generator.core import wire as pr
     from generator.core.errors import InputError
@@ -144,7 +145,7 @@ def test_the_study_flags_act_only_from_the_handover(default_suite):
             req: pr.encode_set_controller(0xF2, names.index("F"))}
     n_ticks = req + warm + 3 * ph.N
     runs = []
-    for cfg in (None, {"switch_record_wait": 0, "switch_shadow_kfb": 1}):
+    for cfg in (None, {"switch_record_wait": 0, "switch_shadow_kfb": 1, "switch_shadow_skip": 0}):
         r = ph.run(ph.board(default_suite, 0, cfg), cmds, n_ticks)
         h = int(np.flatnonzero(r["controller"] == names.index("F"))[0])
         assert not r["faults"].any() and h % ph.N in (181, 182) and h >= req + warm
@@ -154,6 +155,6 @@ def test_the_study_flags_act_only_from_the_handover(default_suite):
     after = np.abs(r1["e"][h1:] - r0["e"][h0:])
     print(f"\nstudy flags on: identical for {h0} ticks, then up to {after.max() * 1e6:.2f} um apart")
     assert after.max() > 0.0
-    for key in ("switch_record_wait", "switch_shadow_kfb"):
+    for key in ("switch_record_wait", "switch_shadow_kfb", "switch_shadow_skip"):
         with pytest.raises(InputError, match=key):
             ph.board(default_suite, 0, {key: 2})

@@ -79,6 +79,8 @@ DEFAULT_CONFIG = {
                                     # memory in shadow over the warm-up's last R revolutions (a second buffer, hc_t.sw.rc_sh):
                                     # one step at k_relearn on their mean error; 0: off (the reset memory starts empty).
                                     # Measured: docs/operator.md section 10
+    "switch_shadow_skip": 1,        # 1: after an adopted shadow the memory learns nothing for a revolution (section 10);
+                                    # 0: it learns from the handover on (section 11)
     "switch_shadow_kfb": 0,         # 1: the incoming K_fb's shadow state also carries the shadow memory's output (no
                                     # zero-state response to it at the handover; measured, no verdict changed: section 11)
     "switch_window": 1,             # 1: a warmed-up switch hands over only where the cam is quiet (handover_window);
@@ -167,6 +169,8 @@ def _derive_config(cfg: dict, model: dict) -> dict:
         raise InputError(f"switch_shadow_rc {cfg['switch_shadow_rc']!r}: give a whole number of revolutions, 0 (off) to 8")
     if cfg["switch_record_wait"] not in (0, 1):
         raise InputError(f"switch_record_wait {cfg['switch_record_wait']!r}: give 0 or 1")
+    if cfg["switch_shadow_skip"] not in (0, 1):
+        raise InputError(f"switch_shadow_skip {cfg['switch_shadow_skip']!r}: give 0 or 1")
     if cfg["switch_shadow_kfb"] not in (0, 1):
         raise InputError(f"switch_shadow_kfb {cfg['switch_shadow_kfb']!r}: give 0 or 1")
     # the revolutions of the build's own period that fit the warm-up (a build for a slow master has
