@@ -258,6 +258,9 @@ def _crc_entry(i: int) -> int:
 
 
 LAG_DEADBAND_TICKS = 0.01   # 6x the count quantisation's jitter at 540 r/min (1/590 tick); see hc_ctrl.c master_lag
+# ticks inside the dead band before the period steps once onto the estimate's mean over them: one
+# revolution at the slowest speed of the range (lag_max), so the mean covers a whole revolution of
+# the count quantisation's pattern at any speed in range; see hc_ctrl.c master_lag
 
 
 def master_block(model: dict) -> dict:
@@ -270,7 +273,7 @@ def master_block(model: dict) -> dict:
     lag_max = ticks_per_rev(m["rpm_min"]) * (1 + 1e-3)
     return {"rpm_min": float(m["rpm_min"]), "rpm_max": float(m["rpm_max"]), "interp": int(m.get("interp", 4)),
             "lag_min": lag_min, "lag_max": lag_max, "hist": int(math.ceil(lag_max)) + 2,
-            "deadband": LAG_DEADBAND_TICKS}
+            "deadband": LAG_DEADBAND_TICKS, "settle": int(math.ceil(lag_max))}
 
 
 def _sizes(model: dict) -> dict:

@@ -138,12 +138,18 @@ class MasterLag:
     dist(j) >= CPR: lag = L - (dist(L) - CPR) / (dist(L) - dist(L - 1)) (linear in between).
     Until a revolution of history exists, lag = nominal; a new estimate within `deadband` of the
     period in force leaves it unchanged (the count quantisation's jitter, amplified by 1/B^+,
-    made the loop diverge).  `valid` says the
-    history covered a revolution; `slow`, that it did not within lag_max ticks."""
+    made the loop diverge).  Once valid estimates have stayed inside the dead band for `settle`
+    ticks (default ceil(lag_max): a revolution at the slowest speed, as
+    generator.codegen.render.master_block), the period in force steps once onto their mean and is
+    held again (`recentred` is True on that tick): after a speed change it is the mean period, not
+    wherever the estimate last left the band.  `valid` says the history covered a revolution;
+    `slow`, that it did not within lag_max ticks."""
 
-    def __init__(self, cpr: int, lag_min: float, lag_max: float, nominal: float, deadband: float = 0.01):
+    def __init__(self, cpr: int, lag_min: float, lag_max: float, nominal: float, deadband: float = 0.01,
+                 settle: int | None = None):
         self.cpr = int(cpr)
         self.deadband = float(deadband)
+        self.settle = int(math.ceil(lag_max)) if settle is None else int(settle)
         self.lag_min, self.lag_max, self.nominal = float(lag_min), float(lag_max), float(nominal)
         self.hsize = int(math.ceil(lag_max)) + 2
         self.reset()
@@ -156,6 +162,10 @@ class MasterLag:
         self._prev = None
         self._L = 1
         self._held = 0.0
+        self._dev = 0.0
+        self._still = 0
+        self._centred = False
+        self.recentred = False
         self.lag = self.nominal
         self.valid = False
         self.slow = False
@@ -186,8 +196,19 @@ class MasterLag:
             self.slow = self._n == self.hsize
             lag = self.nominal                 # (cpr / this tick's counts jitters by a count)
         lag = min(max(lag, self.lag_min), self.lag_max)
+        self.recentred = False
         if self._held > 0 and abs(lag - self._held) <= self.deadband:
+            if self.valid and not self._centred:   # steady: the estimate's mean over `settle` ticks
+                self._dev += lag - self._held
+                self._still += 1
+                if self._still >= self.settle:
+                    c = self._held + self._dev / self.settle
+                    self._centred = True       # one step onto it, then held
+                    self.recentred = c != self._held
+                    self._held = c
             lag = self._held                   # dead band: a quantisation jitter is not a speed change
+        else:
+            self._still, self._dev, self._centred = 0, 0.0, False
         self._held = self.lag = lag
         return lag
 

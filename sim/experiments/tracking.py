@@ -175,7 +175,7 @@ class PyMasterRun:
         if self.ctrl.rc is not None:
             rc_des, _ = plugin_designs(entry, n_int)
             self.ctrl.rc = RepetitiveController(rc_des, n_max=mb["lag_max"], interp=mb["interp"])
-        self.lag = MasterLag(self.cpr, mb["lag_min"], mb["lag_max"], n_int, LAG_DEADBAND_TICKS)
+        self.lag = MasterLag(self.cpr, mb["lag_min"], mb["lag_max"], n_int, LAG_DEADBAND_TICKS, mb["settle"])
         self.relearn = None
         if self.ctrl.rc is not None:                  # the firmware's learning-gain schedule
             rc_json = plugins_for_n(entry, n_int)["rc"]
@@ -229,6 +229,8 @@ class PyMasterRun:
             dph = self.cpr if self.k == 0 else d * nt
             self.prev_count = c
             lag = self.lag.step(c)
+            if self.lag.recentred and self.ctrl.speed is not None and self.ctrl.speed.ref > 0.0:
+                self.ctrl.speed.ref = lag          # the period re-centred: the same speed (hc_ctrl.c master_lag)
             if self.ctrl.rc is not None:
                 self.ctrl.rc.set_lag(lag)
                 self.ctrl.rc.learn_gain = self.relearn.step(d, lag, self.lag.valid)
