@@ -63,14 +63,31 @@ def test_lag_interpolator_is_passive_and_exact_for_cubics():
 
 
 def test_master_lag_holds_the_period_of_a_speed_that_is_no_whole_number_of_ticks():
+    """Held against the count jitter (1/590 tick at 540 r/min), then one step onto the estimate's
+    mean after ceil(lag_max) = 481 ticks inside the dead band (at tick 702: 2.3e-6 tick off 2000/9
+    measured, from 1.9e-4 before it), then held for good; a whole-tick speed never moves."""
     cpr = 64 * 2048
     ml = MasterLag(cpr, ticks_per_rev(900), ticks_per_rev(250), 222)
-    lags = np.array([ml.step(x) for x in constant(540.0).counts(0, 3000, cpr)])
-    after = lags[300:]
-    assert np.all(np.abs(after - 2000 / 9) < 2e-3)
+    lags = np.array([ml.step(x) for x in constant(540.0).counts(0, 6000, cpr)])
+    assert np.all(np.abs(lags[300:] - 2000 / 9) < 2e-3)
+    assert np.count_nonzero(np.diff(lags[300:])) == 1  # one re-centring step, no flapping
+    after = lags[1200:]
     assert np.unique(after).size == 1                  # held: the count jitter does not reach the memory
+    assert abs(after[0] - 2000 / 9) < 1e-4
     ml = MasterLag(12800, ticks_per_rev(900), ticks_per_rev(250), 200)
     assert {ml.step(x) for x in constant(600.0).counts(0, 1000, 12800)} == {200.0}
+
+
+@pytest.mark.parametrize("settle, off", [(None, 1e-3), (10 ** 9, 5e-3)])
+def test_master_lag_recentres_on_the_mean_period_after_a_ramp(settle, off):
+    """300 -> 600 r/min in 2 s: without the re-centring (settle never reached) the held period stays
+    where the estimate last left the dead band, 200.0061 ticks measured; with it 200.00005."""
+    cpr = 64 * 2048
+    prof = parse_master("ramp:300:600:2:0")
+    ml = MasterLag(cpr, ticks_per_rev(900), ticks_per_rev(250), 400, settle=settle)
+    lags = np.array([ml.step(x) for x in prof.counts(0, 7000, cpr)])
+    assert np.unique(lags[-1000:]).size == 1
+    assert (abs(lags[-1] - 200.0) < off) == (settle is None)
 
 
 def _memory_loop(rc_design, lag, interp, revs=40):
@@ -396,13 +413,21 @@ def test_ramp_300_to_600_is_bounded_and_settles(ramp_run, steady_600):
 
 
 @pytest.mark.acceptance
-def test_ramp_back_within_ten_percent(ramp_run, steady_600):
-    """Issue 29: back within 10 % of steady state (its 50-revolution mean) within 20 revolutions
-    after the ramp: 1.062x measured on the float32 build, seed 0, with the relearn window (1.556x
-    without).  Rig noise seeds 1 and 2 give 1.116x and 1.143x against their own steady means, where
-    a five-revolution block at steady speed scatters by 6-8 % (docs/camming.md)."""
-    from sim.experiments.camming import ramp_settling
-    assert ramp_settling(ramp_run, steady_600, after=(15, 20))["ratio_to_steady"] <= 1.1
+def test_ramp_back_within_ten_percent(pipeline_suite, ramp_run, steady_600_seeds):
+    """Issue 29: back within 10 % of steady state (each rig noise seed's own 50-revolution mean)
+    within 20 revolutions after the ramp, on the float32 build, rig noise seeds 0-2.  The master-lag
+    block re-centres its held period on the estimate's mean once the speed is steady (hc_ctrl.c
+    master_lag): before, the period stayed up to the dead band (0.01 tick) off 200 after the ramp
+    and seeds 1-2 gave 1.116x and 1.143x (docs/camming.md "The ramp (step 4)").  The seed 1-2 ramps
+    are two more store artefacts (about 3 s of CPU each)."""
+    from sim.experiments.camming import ramp_run as run_ramp, ramp_settling
+    ratios = {0: ramp_settling(ramp_run, steady_600_seeds[0], after=(15, 20))["ratio_to_steady"]}
+    for s in RIPPLE_SEEDS[1:]:
+        ramp = run_ramp(pipeline_suite[1], engine="c-f32", seed=s)
+        assert not ramp["reason"], (s, ramp["reason"])
+        ratios[s] = ramp_settling(ramp, steady_600_seeds[s], after=(15, 20))["ratio_to_steady"]
+    print({s: round(r, 3) for s, r in ratios.items()})
+    assert all(r <= 1.1 for r in ratios.values()), ratios
 
 
 @pytest.mark.acceptance

@@ -19,7 +19,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def ramp(suite: dict, seed: int, revs: int, rel: float, after: int = 0, over: dict | None = None) -> list[float]:
+def ramp(suite: dict, seed: int, revs: int, rel: float, after: int = 0, over: dict | None = None,
+         rig=None) -> list[float]:
     from generator.core.master import parse_master
     from sim.boards import emulator as em
     from sim.experiments.camming import RAMP, RAMP_REVS, TARGETS
@@ -28,7 +29,9 @@ def ramp(suite: dict, seed: int, revs: int, rel: float, after: int = 0, over: di
     em.batch_config_supervised = lambda *a, **k: {**plain(*a, **k), "relearn_revs": revs, "relearn_speed_rel": rel,
                                                        **(over or {})}
     try:
-        run = em.MasterRun(suite, TrackingCase("F", 1.0, seed=seed), parse_master(RAMP), target=TARGETS["c-f32"])
+        from sim.rigparams import load_rig
+        run = em.MasterRun(suite, TrackingCase("F", 1.0, seed=seed), parse_master(RAMP), load_rig(rig),
+                           target=TARGETS["c-f32"])
         out = []
         for _ in range(int(sum(RAMP_REVS[:2])) + max(int(RAMP_REVS[2]), after)):
             e, why = run.run_revs(1)
@@ -53,6 +56,7 @@ def main(argv=None) -> int:
     ap.add_argument("--after", type=int, default=0,
                     help="run this many revolutions after the ramp (default the report's 25) and print the mean RMS "
                          "of each 5-revolution block after it over the steady mean")
+    ap.add_argument("--rig", type=Path, help="a rig TOML to run the suite on (default: the default rig)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="another firmware configuration override (a render.DEFAULT_CONFIG key), e.g. rc_speed=0")
     a = ap.parse_args(argv)
@@ -67,14 +71,15 @@ def main(argv=None) -> int:
     prof = parse_master(RAMP)
     start = float(prof.rev(np.array([prof.t0_s]))[0])
     end = float(prof.rev(np.array([prof.t0_s + prof.duration_s]))[0])
-    steady = {s: speed_sweep(a.suite, (600,), (1.0,), engine="c-f32", seed=s, show_progress=False, jobs=1)[0]
+    steady = {s: speed_sweep(a.suite, (600,), (1.0,), engine="c-f32", seed=s, show_progress=False, jobs=1,
+                         rig=a.rig)[0]
               ["long"]["rms_um_mean"] for s in a.seeds}
     print("| R | rel | seed | steady um | peak um | ratio 15-20 |")
     print("|---|---|---|---|---|---|")
     for revs in a.revs:
         for rel in a.rel:
             for s in a.seeds:
-                doc = {"rms_um": ramp(suite, s, revs, rel, a.after, over), "ramp_start_rev": start, "ramp_end_rev": end}
+                doc = {"rms_um": ramp(suite, s, revs, rel, a.after, over, a.rig), "ramp_start_rev": start, "ramp_end_rev": end}
                 r = ramp_settling(doc, steady[s])
                 print(f"| {revs} | {rel:g} | {s} | {steady[s]:.3f} | {r['through_max_rms_um']:.2f} | "
                       f"{r['ratio_to_steady']:.3f} |", flush=True)
