@@ -60,13 +60,12 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="another firmware configuration override (a render.DEFAULT_CONFIG key), e.g. rc_speed=0")
     a = ap.parse_args(argv)
-    from generator.codegen.render import DEFAULT_CONFIG
-    over = {}
-    for kv in a.set:
-        key, _, val = kv.partition("=")
-        if key not in DEFAULT_CONFIG or not val:
-            raise SystemExit(f"relearn_sweep: --set {kv!r}: give KEY=VALUE with a DEFAULT_CONFIG key")
-        over[key] = float(val) if "." in val or "e" in val.lower() else int(val)
+    from generator.codegen.overrides import parse_overrides
+    from generator.core.errors import InputError
+    try:
+        over = parse_overrides(a.set)
+    except InputError as exc:
+        raise SystemExit(f"relearn_sweep: --set {exc}") from None
     suite = load_suite(a.suite)
     prof = parse_master(RAMP)
     start = float(prof.rev(np.array([prof.t0_s]))[0])

@@ -19,14 +19,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _value(text: str):
-    try:
-        v = float(text)
-    except ValueError:
-        raise SystemExit(f"ripple_eval: --set value {text!r} is not a number") from None
-    return int(v) if v.is_integer() and "." not in text and "e" not in text.lower() else v
-
-
 def main(argv=None) -> int:
     sys.path.insert(0, str(ROOT))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -40,18 +32,17 @@ def main(argv=None) -> int:
                     help="firmware configuration override (generator.codegen.render.DEFAULT_CONFIG key)")
     ap.add_argument("--master", action="append", default=[], help="master profiles (default: ripple 1, 2, 5 Hz)")
     a = ap.parse_args(argv)
-    from generator.codegen.render import DEFAULT_CONFIG
+    from generator.codegen.overrides import parse_overrides
+    from generator.core.errors import InputError
     from generator.core.master import parse_master
     from generator.core.suitefile import load_suite
     from sim.boards import emulator as em
     from sim.experiments.tracking import TrackingCase
     from sim.rigparams import load_rig
-    over = {}
-    for kv in a.set:
-        key, _, val = kv.partition("=")
-        if key not in DEFAULT_CONFIG or not val:
-            raise SystemExit(f"ripple_eval: --set {kv!r}: give KEY=VALUE with a DEFAULT_CONFIG key")
-        over[key] = _value(val)
+    try:
+        over = parse_overrides(a.set)
+    except InputError as exc:
+        raise SystemExit(f"ripple_eval: --set {exc}") from None
     plain = em.batch_config_supervised
     em.batch_config_supervised = lambda *x, **k: {**plain(*x, **k), **over}
     suite = load_suite(a.suite)

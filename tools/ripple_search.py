@@ -36,14 +36,6 @@ SPACE = {
 }
 
 
-def _value(text: str):
-    try:
-        v = float(text)
-    except ValueError:
-        raise SystemExit(f"ripple_search: value {text!r} is not a number") from None
-    return int(v) if v.is_integer() and "." not in text and "e" not in text.lower() else v
-
-
 def sample(space: dict, n: int, seed: int) -> list[dict]:
     from scipy.stats import qmc
     keys = sorted(space)
@@ -119,17 +111,17 @@ def main(argv=None) -> int:
     ap.add_argument("--map-only", action="store_true", help="print the map of --out and stop")
     a = ap.parse_args(argv)
     from generator.codegen.render import DEFAULT_CONFIG
+    from generator.codegen.overrides import parse_overrides
+    from generator.core.errors import InputError
     from generator.core.master import parse_master
     from generator.core.suitefile import load_suite
     from sim.boards import emulator as em
     from sim.experiments.tracking import TrackingCase
     from sim.rigparams import load_rig
-    fixed = {}
-    for kv in a.fix:
-        key, _, val = kv.partition("=")
-        if key not in DEFAULT_CONFIG or not val:
-            raise SystemExit(f"ripple_search: --fix {kv!r}: give KEY=VALUE with a DEFAULT_CONFIG key")
-        fixed[key] = _value(val)
+    try:
+        fixed = parse_overrides(a.fix)
+    except InputError as exc:
+        raise SystemExit(f"ripple_search: --fix {exc}") from None
     space = dict(SPACE)
     if a.space:
         space = {}

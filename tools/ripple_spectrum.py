@@ -26,11 +26,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _value(text: str):
-    v = float(text)
-    return int(v) if v.is_integer() and "." not in text and "e" not in text.lower() else v
-
-
 def classify(e_rev: np.ndarray, m: int, ratio: float, tol: float = 1e-6):
     """Mean square of e_rev (a whole number of revolutions on m angle points each) by class: the
     spectrum over the master's angle, each order o = h + j ratio (ratio = f_r / f0) filed under
@@ -82,18 +77,17 @@ def main(argv=None) -> int:
     ap.add_argument("--band", type=float, nargs=2, default=None, metavar=("LO", "HI"),
                     help="also the RMS of each class within LO-HI Hz")
     a = ap.parse_args(argv)
-    from generator.codegen.render import DEFAULT_CONFIG
+    from generator.codegen.overrides import parse_overrides
+    from generator.core.errors import InputError
     from generator.core.master import parse_master
     from generator.core.suitefile import load_suite
     from sim.boards import emulator as em
     from sim.experiments.tracking import TrackingCase
     from sim.rigparams import load_rig
-    over = {}
-    for kv in a.set:
-        key, _, val = kv.partition("=")
-        if key not in DEFAULT_CONFIG or not val:
-            raise SystemExit(f"ripple_spectrum: --set {kv!r}: give KEY=VALUE with a DEFAULT_CONFIG key")
-        over[key] = _value(val)
+    try:
+        over = parse_overrides(a.set)
+    except InputError as exc:
+        raise SystemExit(f"ripple_spectrum: --set {exc}") from None
     prof = parse_master(a.master)
     parts = a.master.split(":")
     if parts[0] == "ripple":
