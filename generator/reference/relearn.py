@@ -71,6 +71,17 @@ class SpeedTerm:
         self.q = 0.0
         self.learning = True            # False inside a relearn window (m1, m2 neither learn nor add)
 
+    def _norm(self, x: float, p: float, pmin: float) -> tuple[float, float]:
+        """hc_ctrl.c speed_norm: (x capped at sqrt(rho p), p) with p its slow mean square (alpha a
+        tick) floored at pmin."""
+        p += self.alpha * (x * x - p)
+        if p < pmin:
+            p = pmin
+        if x * x > self.rho * p:
+            cap = math.sqrt(self.rho * p)
+            x = cap if x > 0.0 else -cap
+        return x, p
+
     def step(self, lag: float, valid: bool, in_window: bool) -> float:
         d = 0.0
         q = 0.0
@@ -83,22 +94,10 @@ class SpeedTerm:
                 self.p2 = 0.0
             else:
                 self.ref += self.alpha * (lag - self.ref)
-                d = self.ref / lag - 1.0
-                self.p += self.alpha * (d * d - self.p)
-                if self.p < self.pmin:
-                    self.p = self.pmin
-                if d * d > self.rho * self.p:
-                    cap = math.sqrt(self.rho * self.p)
-                    d = cap if d > 0.0 else -cap
+                d, self.p = self._norm(self.ref / lag - 1.0, self.p, self.pmin)
                 if self.quad:
                     self.dfast += self.alpha_q * (d - self.dfast)
-                    q = d - self.dfast
-                    self.p2 += self.alpha * (q * q - self.p2)
-                    if self.p2 < self.pmin_q:
-                        self.p2 = self.pmin_q
-                    if q * q > self.rho * self.p2:
-                        cap = math.sqrt(self.rho * self.p2)
-                        q = cap if q > 0.0 else -cap
+                    q, self.p2 = self._norm(d - self.dfast, self.p2, self.pmin_q)
         self.q = q
         self.delta = d
         return d
