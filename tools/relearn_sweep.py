@@ -25,11 +25,8 @@ def ramp(suite: dict, seed: int, revs: int, rel: float, after: int = 0, over: di
     from sim.boards import emulator as em
     from sim.experiments.camming import RAMP, RAMP_REVS, TARGETS
     from sim.experiments.tracking import TrackingCase
-    plain = em.batch_config_supervised
-    em.batch_config_supervised = lambda *a, **k: {**plain(*a, **k), "relearn_revs": revs, "relearn_speed_rel": rel,
-                                                       **(over or {})}
-    try:
-        from sim.rigparams import load_rig
+    from sim.rigparams import load_rig
+    with em.config_overrides({"relearn_revs": revs, "relearn_speed_rel": rel, **(over or {})}):
         run = em.MasterRun(suite, TrackingCase("F", 1.0, seed=seed), parse_master(RAMP), load_rig(rig),
                            target=TARGETS["c-f32"])
         out = []
@@ -39,8 +36,6 @@ def ramp(suite: dict, seed: int, revs: int, rel: float, after: int = 0, over: di
                 raise SystemExit(f"revs {revs}, rel {rel:g}, seed {seed}: {why}")
             out.append(float(np.sqrt(np.mean(e ** 2)) * 1e6))
         return out
-    finally:
-        em.batch_config_supervised = plain
 
 
 def main(argv=None) -> int:

@@ -43,15 +43,14 @@ def main(argv=None) -> int:
         over = parse_overrides(a.set)
     except InputError as exc:
         raise SystemExit(f"ripple_eval: --set {exc}") from None
-    plain = em.batch_config_supervised
-    em.batch_config_supervised = lambda *x, **k: {**plain(*x, **k), **over}
     suite = load_suite(a.suite)
     rig = load_rig(a.rig) if a.rig else None
     specs = a.master or [f"ripple:600:0.02:{hz}" for hz in (1, 2, 5)]
     steady = None
     for spec in ["600", *specs]:
-        r = em.run_master_case_c(suite, TrackingCase("F", 1.0, long_cycles=50, seed=a.seed, settle_cycles=a.settle), parse_master(spec), rig,
-                                 target="generic-f32")
+        with em.config_overrides(over):
+            r = em.run_master_case_c(suite, TrackingCase("F", 1.0, long_cycles=50, seed=a.seed, settle_cycles=a.settle),
+                                     parse_master(spec), rig, target="generic-f32")
         if r["reason"]:
             print(f"{spec}: {r['reason']}", flush=True)
             continue

@@ -54,13 +54,9 @@ def cell(suite, rig, seed: int, spec: str, over: dict, settle: int | None = None
     from generator.core.master import parse_master
     from sim.boards import emulator as em
     from sim.experiments.tracking import TrackingCase
-    plain = em.batch_config_supervised
-    em.batch_config_supervised = lambda *x, **k: {**plain(*x, **k), **over}
-    try:
+    with em.config_overrides(over):
         r = em.run_master_case_c(suite, TrackingCase("F", 1.0, long_cycles=50, seed=seed, settle_cycles=settle), parse_master(spec), rig,
                                  target="generic-f32")
-    finally:
-        em.batch_config_supervised = plain
     if r["reason"]:
         return {"rms_um": math.inf, "reason": r["reason"]}
     return {"rms_um": r["long"]["rms_um_mean"], "se_um": r["long"]["rms_um_se"], "settle": r["settle_cycles"]}

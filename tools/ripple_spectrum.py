@@ -97,10 +97,9 @@ def main(argv=None) -> int:
     else:
         raise SystemExit("ripple_spectrum: --master must be a ripple:R:FRAC:HZ (or a constant R/MIN with --fr HZ)")
     f0 = rpm / 60.0
-    plain = em.batch_config_supervised
-    em.batch_config_supervised = lambda *x, **k: {**plain(*x, **k), **over}
-    run = em.MasterRun(load_suite(a.suite), TrackingCase("F", 1.0, seed=a.seed), prof,
-                       load_rig(a.rig) if a.rig else None, target="generic-f32")
+    with em.config_overrides(over):           # the library is built (with them) in MasterRun
+        run = em.MasterRun(load_suite(a.suite), TrackingCase("F", 1.0, seed=a.seed), prof,
+                           load_rig(a.rig) if a.rig else None, target="generic-f32")
     _, why = run.run_revs(a.revs)
     if why:
         raise SystemExit(f"ripple_spectrum: {why}")

@@ -34,6 +34,7 @@ from __future__ import annotations
 import functools
 import json
 import time
+from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
 
@@ -75,10 +76,28 @@ BOARD_FAULT_KEYS = ("max_tracking_error_m", "max_enc_step_counts", "sat_fault_ms
 SUPERVISION = ("reference", "board")
 
 
+_OVERRIDES: dict = {}
+
+
+@contextmanager
+def config_overrides(over: dict):
+    """Inside the block every batch run's firmware configuration (batch_config_supervised) has
+    `over` on top (generator.codegen.overrides.parse_overrides; the study tools' --set): the
+    libraries are keyed by their configuration, so an override builds its own.  Nested blocks
+    stack; the previous overrides are back on exit."""
+    saved = dict(_OVERRIDES)
+    _OVERRIDES.update(over)
+    try:
+        yield
+    finally:
+        _OVERRIDES.clear()
+        _OVERRIDES.update(saved)
+
+
 def batch_config_supervised(encoder_m_per_count: float, n_per_rev: int, scale: float,
                             supervision: str = "reference") -> dict:
     """batch_config, or with supervision="board" the board's fault thresholds restored (the
-    link timeout stays off: a batch run has no host sending pings)."""
+    link timeout stays off: a batch run has no host sending pings); config_overrides on top."""
     from generator.codegen.render import DEFAULT_CONFIG
     if supervision not in SUPERVISION:
         raise InputError(f"supervision must be one of {', '.join(SUPERVISION)}, got {supervision!r}")
@@ -87,6 +106,7 @@ def batch_config_supervised(encoder_m_per_count: float, n_per_rev: int, scale: f
         cfg.update({k: DEFAULT_CONFIG[k] for k in BOARD_FAULT_KEYS if k in DEFAULT_CONFIG})
         if cfg.get("max_enc_step_counts") is None:
             cfg.pop("max_enc_step_counts", None)      # derived from v_max by the generator
+    cfg.update(_OVERRIDES)
     return cfg
 
 
