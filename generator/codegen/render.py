@@ -167,20 +167,14 @@ def _derive_config(cfg: dict, model: dict) -> dict:
     if not (isinstance(cfg["switch_shadow_rc"], int) and not isinstance(cfg["switch_shadow_rc"], bool)
             and 0 <= cfg["switch_shadow_rc"] <= 8):
         raise InputError(f"switch_shadow_rc {cfg['switch_shadow_rc']!r}: give a whole number of revolutions, 0 (off) to 8")
-    if cfg["switch_record_wait"] not in (0, 1):
-        raise InputError(f"switch_record_wait {cfg['switch_record_wait']!r}: give 0 or 1")
-    if cfg["switch_shadow_skip"] not in (0, 1):
-        raise InputError(f"switch_shadow_skip {cfg['switch_shadow_skip']!r}: give 0 or 1")
-    if cfg["switch_shadow_kfb"] not in (0, 1):
-        raise InputError(f"switch_shadow_kfb {cfg['switch_shadow_kfb']!r}: give 0 or 1")
+    for key in ("switch_record_wait", "switch_shadow_skip", "switch_shadow_kfb", "rc_speed", "rc_speed_quad"):
+        if cfg[key] not in (0, 1):
+            raise InputError(f"{key} {cfg[key]!r}: give 0 or 1")
     # the revolutions of the build's own period that fit the warm-up (a build for a slow master has
     # longer revolutions: at 250 r/min 480 ticks, so one of the 800-tick warm-up's); 0 turns it off.
     # At run time the shadow learns over the last HC_SWITCH_SHADOW_REVS periods in force, or the
     # whole warm-up where they do not fit (a smaller step)
     cfg["switch_shadow_revs"] = min(cfg["switch_shadow_rc"], int(cfg["switch_warmup_ticks"]) // _sizes(model)["rc_n"])
-    for key in ("rc_speed", "rc_speed_quad"):
-        if cfg[key] not in (0, 1):
-            raise InputError(f"{key} {cfg[key]!r}: give 0 or 1")
     if cfg["rc_speed_quad"] and not cfg["rc_speed"]:
         raise InputError("rc_speed_quad 1 needs rc_speed 1")
     for key in ("rc_speed_tau_s", "rc_speed_rho", "rc_speed_dmin", "rc_speed_tau_q_s", "rc_speed_qmin"):
@@ -271,9 +265,6 @@ def _crc_entry(i: int) -> int:
 
 
 LAG_DEADBAND_TICKS = 0.01   # 6x the count quantisation's jitter at 540 r/min (1/590 tick); see hc_ctrl.c master_lag
-# ticks inside the dead band before the period steps once onto the estimate's mean over them: one
-# revolution at the slowest speed of the range (lag_max), so the mean covers a whole revolution of
-# the count quantisation's pattern at any speed in range; see hc_ctrl.c master_lag
 
 
 def master_block(model: dict) -> dict:
@@ -286,7 +277,11 @@ def master_block(model: dict) -> dict:
     lag_max = ticks_per_rev(m["rpm_min"]) * (1 + 1e-3)
     return {"rpm_min": float(m["rpm_min"]), "rpm_max": float(m["rpm_max"]), "interp": int(m.get("interp", 4)),
             "lag_min": lag_min, "lag_max": lag_max, "hist": int(math.ceil(lag_max)) + 2,
-            "deadband": LAG_DEADBAND_TICKS, "settle": int(math.ceil(lag_max))}
+            "deadband": LAG_DEADBAND_TICKS,
+            # ticks inside the dead band before the period steps once onto the estimate's mean over
+            # them: a revolution at the slowest speed of the range, so the mean covers a whole
+            # revolution of the count quantisation's pattern at any speed in range (master_lag)
+            "settle": int(math.ceil(lag_max))}
 
 
 def _sizes(model: dict) -> dict:
