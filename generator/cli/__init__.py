@@ -37,13 +37,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _command_of(argv: list[str]) -> str | None:
-    """The subcommand argv names (its first word that is not an option), or None."""
-    for word in argv:
-        if word == "--":
-            return None
-        if not word.startswith("-"):
-            return word
-    return None
+    """The subcommand argv starts with, or None: the top level's own options (-h) come before it,
+    and `hydracam -h emulate` lists every subcommand."""
+    return argv[0] if argv and not argv[0].startswith("-") else None
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
