@@ -26,13 +26,12 @@ HYDRACAM_FRF_PERTURB=SEED runs the whole session on that FRF times (1 + 1e-9 n),
 """
 import os
 
-# One BLAS thread per process, set before any test module imports numpy (generator/__init__.py and
-# sim/__init__.py set the same, but a test module that imports numpy first had OpenBLAS start its
-# second thread already: test processes then ran threaded BLAS that the CLI never runs)
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+import pytest
 
-import pytest  # noqa: E402
+# generator/__init__.py sets one BLAS thread per process; imported here, before any test module
+# imports numpy (one that did first had OpenBLAS start its second thread already: the test
+# processes then ran a threaded BLAS that the CLI never runs)
+import generator  # noqa: F401
 
 TIER_NAMES = ("unit", "integration", "acceptance")
 TIERS = {
